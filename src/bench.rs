@@ -77,7 +77,6 @@ impl RaySets {
             .map(|(_, r)| r)
             .collect();
         let points: GatherPoints = gather::generate(scene, tracer, 1, scene.seed);
-        let eps = scene.ray_epsilon();
         let bounce: Vec<Ray> = points
             .points
             .par_iter()
@@ -87,13 +86,13 @@ impl RaySets {
                 (0..4)
                     .map(|_| {
                         let dir = sample_cosine(gp.normal, rng.next_f32(), rng.next_f32());
-                        spawn_ray(gp.position, gp.normal, dir, eps)
+                        spawn_ray(gp.position, gp.normal, dir, gp.offset)
                     })
                     .collect::<Vec<_>>()
             })
             .collect();
         let vpls = vpl::generate(scene, tracer, &scene.vpl, scene.seed).vpls;
-        let shading = Shading::new(scene);
+        let shading = Shading::new(scene, tracer);
         let shadow: Vec<Ray> = points
             .points
             .par_iter()
@@ -108,7 +107,7 @@ impl RaySets {
                     }
                     let v = &vpls[rng.below(vpls.len() as u32) as usize];
                     if unshadowed(gp, m, v, shading.d_min2).max_element() > 0.0 {
-                        rays.push(shadow_ray(gp, v, shading.epsilon));
+                        rays.push(shadow_ray(gp, v));
                     }
                 }
                 rays

@@ -11,7 +11,8 @@ use rayon::prelude::*;
 use crate::accel::{Hit, Ray, Tracer};
 use crate::camera::Camera;
 use crate::rng::{Domain, Rng};
-use crate::scene::Scene;
+use crate::scene::{Bounds, Scene};
+use crate::shading::surface_point;
 
 /// A primary hit: position, viewer-facing normal, direction to the eye, material, pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,6 +31,8 @@ pub struct GatherPoint {
     pub pixel: u32,
     /// Weight in its pixel (1 / spp).
     pub weight: f32,
+    /// How far rays start off the surface ([`crate::shading::ray_offset`] of its triangle).
+    pub offset: f32,
 }
 
 /// The gather points of an image, in pixel order (and sample order within a pixel).
@@ -116,14 +119,16 @@ pub fn generate(scene: &Scene, tracer: &dyn Tracer, spp: u32, seed: u64) -> Gath
                 if m.is_emitter() && n.dot(wo) > 0.0 {
                     emitted.push((*pixel, m.ke * weight));
                 }
+                let p = surface_point(&scene.triangle(hit.prim), hit.u, hit.v);
                 points.push(GatherPoint {
-                    position: scene.point_at(hit.prim, hit.u, hit.v),
+                    position: p.position,
                     normal: if n.dot(wo) >= 0.0 { n } else { -n },
                     wo,
                     material,
                     prim: hit.prim,
                     pixel: *pixel,
                     weight,
+                    offset: p.offset,
                 });
             }
             (points, emitted)
@@ -142,6 +147,37 @@ pub fn generate(scene: &Scene, tracer: &dyn Tracer, spp: u32, seed: u64) -> Gath
         }
     }
     out
+}
+
+/// Rays per side of the grid [`view_bounds`] probes the view with.
+const PROBE: u32 = 64;
+
+/// The bounding box of what the camera sees: the hits of a fixed grid of [`PROBE`]² camera rays
+/// spread evenly over the image, whatever its resolution. Geometry the camera cannot see (a
+/// stray triangle far away) does not move it. Empty when every probe ray misses.
+pub fn view_bounds(scene: &Scene, tracer: &dyn Tracer) -> Bounds {
+    let camera = Camera::new(&scene.camera);
+    let (w, h) = (camera.width as f32, camera.height as f32);
+    let rays: Vec<Ray> = (0..PROBE * PROBE)
+        .map(|k| {
+            let (fx, fy) = (
+                ((k % PROBE) as f32 + 0.5) / PROBE as f32 * w,
+                ((k / PROBE) as f32 + 0.5) / PROBE as f32 * h,
+            );
+            let (x, y) = (
+                (fx as u32).min(camera.width - 1),
+                (fy as u32).min(camera.height - 1),
+            );
+            camera.ray(x, y, fx - x as f32, fy - y as f32)
+        })
+        .collect();
+    let mut hits = vec![Hit::MISS; rays.len()];
+    tracer.intersect(&rays, &mut hits);
+    let mut bounds = Bounds::EMPTY;
+    for hit in hits.iter().filter(|h| h.is_hit()) {
+        bounds.grow(scene.point_at(hit.prim, hit.u, hit.v));
+    }
+    bounds
 }
 
 #[cfg(test)]

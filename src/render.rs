@@ -76,13 +76,15 @@ pub fn render_scene(
         seconds: t.elapsed().as_secs_f64(),
     });
 
+    let shading = Shading::new(scene, tracer);
+    warnings.extend(shading.warning());
     let method = settings.method.instance(settings);
     let tree = if method.needs_tree() {
         let t = Instant::now();
         let tree = LightTree::build(
             &vpls.vpls,
             settings.cuts.tree,
-            scene.bounds.diagonal().length(),
+            vpl::extent(&vpls.vpls),
             scene.seed,
         );
         phases.push(Phase {
@@ -99,7 +101,7 @@ pub fn render_scene(
         gather: &gather,
         vpls: &vpls.vpls,
         tree: tree.as_ref(),
-        shading: Shading::new(scene),
+        shading,
         seed: scene.seed,
         progress: &progress,
     };

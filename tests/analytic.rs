@@ -47,8 +47,11 @@ fn point_light_over_plane_matches_closed_form() {
         eprintln!("{backend}: point light, {checked} pixels, worst relative error {worst:.2e}");
         assert!(checked > 3000, "{checked}");
         // Every VPL that reaches the plane is the light itself (the bounces are coplanar), so
-        // the sum is exact up to float rounding: far inside the 1 % target.
-        assert!(worst < 1e-4, "{backend}: worst relative error {worst}");
+        // the sum is exact up to float rounding and one displacement: gather points closer
+        // than twice their ray offset (2 · 256 · 2⁻²⁴ · 1.2 ≈ 3.7e-5) to an edge of their
+        // triangle, here the quad's diagonal, are moved inside by that much (shading.rs),
+        // which changes 1/d³ by up to 3 · 3.7e-5 ≈ 1.1e-4. Far inside the 1 % target.
+        assert!(worst < 1.5e-4, "{backend}: worst relative error {worst}");
     }
 }
 

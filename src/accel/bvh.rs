@@ -28,6 +28,7 @@ use obvhs::triangle::Triangle;
 use super::{Backend, Hit, Ray, Tracer};
 use crate::error::{Error, Result};
 use crate::scene::Scene;
+use crate::shading::ray_offset;
 
 /// obvhs's named build presets, fastest build first.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -107,8 +108,23 @@ impl BvhTracer {
         if scene.triangles.is_empty() {
             return Err(Error::Param("cannot build a BVH over no triangles".into()));
         }
-        // obvhs skips boxes nearer than 1e-4: make that a hundredth of the ray offset.
-        let scale = (1e-2 / scene.ray_epsilon()).max(1.0).log2().ceil().exp2();
+        // obvhs skips boxes nearer than 1e-4: make that a hundredth of the smallest ray offset,
+        // short of overflowing the largest coordinate.
+        let (smallest, largest) = (0..scene.triangles.len() as u32)
+            .map(|i| scene.triangle(i))
+            .fold((f32::INFINITY, 0.0f32), |(s, l), v| {
+                (
+                    s.min(ray_offset(&v)),
+                    l.max(v[0].abs().max(v[1].abs()).max(v[2].abs()).max_element()),
+                )
+            });
+        let ceiling = (1e30 / largest.max(1e-30)).log2().floor().exp2();
+        let scale = (1e-2 / smallest)
+            .max(1.0)
+            .log2()
+            .ceil()
+            .exp2()
+            .min(ceiling.max(1.0));
         let tris: Vec<Triangle> = (0..scene.triangles.len() as u32)
             .map(|i| {
                 let [a, b, c] = scene.triangle(i).map(|v| v * scale);

@@ -441,7 +441,7 @@ pub fn run(scene: &Scene, first: &dyn Tracer, second: &dyn Tracer, options: &Opt
     let path_tally = compare_hits(scene, first, second, &path_rays, Category::VplPath);
 
     // Every shadow ray of the brute-force gather.
-    let shading = Shading::new(scene);
+    let shading = Shading::new(scene, first);
     let shadow_tally = points
         .points
         .par_iter()
@@ -451,7 +451,7 @@ pub fn run(scene: &Scene, first: &dyn Tracer, second: &dyn Tracer, options: &Opt
                 .vpls
                 .iter()
                 .filter(|v| unshadowed(gp, m, v, shading.d_min2).max_element() > 0.0)
-                .map(|v| shadow_ray(gp, v, shading.epsilon))
+                .map(|v| shadow_ray(gp, v))
                 .collect();
             compare_occlusion(scene, first, second, &rays)
         })

@@ -181,6 +181,7 @@ mod tests {
                 prim: 0,
                 pixel: 0,
                 weight: 1.0,
+                offset: 0.0,
             };
             let m = &materials[trial % 2];
             let rec = Receiver::new(&gp, m);
@@ -237,6 +238,7 @@ mod tests {
                         prim: 0,
                         pixel: 0,
                         weight: 1.0,
+                        offset: 0.0,
                     }
                 })
                 .collect();

@@ -369,6 +369,7 @@ mod tests {
                         normal: Vec3::new(d.x, d.y.abs() + 0.5, d.z).normalize(),
                         intensity: Vec3::splat(r.next_f32() + 0.1),
                         kind: VplKind::Directional,
+                        offset: 0.0,
                     };
                 }
                 if i % 50 == 49 {
@@ -377,6 +378,7 @@ mod tests {
                         normal: Vec3::Z,
                         intensity: Vec3::splat(r.next_f32() + 0.1),
                         kind: VplKind::Omni,
+                        offset: 0.0,
                     };
                 }
                 let face = r.below(6);
@@ -394,6 +396,7 @@ mod tests {
                     normal: Vec3::from(n),
                     intensity: Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) + 0.01,
                     kind: VplKind::Oriented,
+                    offset: 0.0,
                 }
             })
             .collect()

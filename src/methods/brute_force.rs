@@ -75,7 +75,7 @@ fn row(ctx: &Context, gp: &crate::gather::GatherPoint, s: &mut Scratch) -> (Vec3
         for v in vpls {
             let u = unshadowed(gp, m, v, ctx.shading.d_min2);
             if u.max_element() > 0.0 {
-                s.rays.push(shadow_ray(gp, v, ctx.shading.epsilon));
+                s.rays.push(shadow_ray(gp, v));
                 s.values.push(u);
             }
         }

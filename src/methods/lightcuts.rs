@@ -111,7 +111,7 @@ impl CutPoint<'_> {
         } else {
             *rays += 1;
             let mut blocked = [false];
-            let ray = shadow_ray(self.gp, &rep, ctx.shading.epsilon);
+            let ray = shadow_ray(self.gp, &rep);
             ctx.tracer.occluded(&[ray], &mut blocked);
             !blocked[0]
         };

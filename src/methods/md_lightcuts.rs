@@ -229,8 +229,7 @@ fn cut_pixel(
         } else {
             rays += 1;
             let mut blocked = [false];
-            ctx.tracer
-                .occluded(&[shadow_ray(gp, &rep, ctx.shading.epsilon)], &mut blocked);
+            ctx.tracer.occluded(&[shadow_ray(gp, &rep)], &mut blocked);
             !blocked[0]
         };
         let bound = if gn.is_leaf() && ln.is_leaf() {

@@ -13,7 +13,8 @@
 //! [vpl]
 //! count = 10000                   # total VPLs (emitter + indirect), default 10000
 //! max_depth = 4                   # light-path vertices incl. the light; 1 = direct only
-//! clamp_distance = 20.0           # d_min; default 0.05 × half the scene diagonal
+//! clamp_distance = 20.0           # d_min; default 0.05 × half the diagonal of the box
+//!                                 # around what the camera sees and the lights
 //!
 //! [[mesh]]
 //! file = "cornell-box.obj"        # .obj (+ .mtl) or .ply / .ply.gz, relative to this file

@@ -139,7 +139,8 @@ pub struct VplSettings {
     pub count: usize,
     /// Vertices a light path may have, counting the one on the light: 1 = direct light only.
     pub max_depth: u32,
-    /// d_min of the geometry term `1 / max(d², d_min²)`; `None` = 0.05 × half the scene diagonal.
+    /// d_min of the geometry term `1 / max(d², d_min²)`; `None` = 0.05 × half the diagonal of
+    /// what the camera sees and the lights ([`crate::shading::Shading::new`]).
     pub clamp_distance: Option<f32>,
 }
 
@@ -275,27 +276,6 @@ impl Scene {
     /// Half the length of the bounding box's diagonal.
     pub fn half_diagonal(&self) -> f32 {
         0.5 * self.bounds.diagonal().length()
-    }
-
-    /// d_min of the geometry term: the scene's setting or 0.05 × half the diagonal.
-    pub fn clamp_distance(&self) -> f32 {
-        self.vpl
-            .clamp_distance
-            .unwrap_or(0.05 * self.half_diagonal())
-    }
-
-    /// The distance rays are offset from surfaces, scaled to the scene's coordinates
-    /// (about 100 ulps of its largest coordinate, and never below 1e-6 of its diagonal).
-    pub fn ray_epsilon(&self) -> f32 {
-        let magnitude = self
-            .bounds
-            .min
-            .abs()
-            .max(self.bounds.max.abs())
-            .max_element();
-        (magnitude * 1e-5)
-            .max(self.bounds.diagonal().length() * 1e-6)
-            .max(1e-7)
     }
 
     /// Whether the scene has anything that emits light.

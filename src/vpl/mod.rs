@@ -22,7 +22,9 @@ use rayon::prelude::*;
 use crate::accel::{Hit, Ray, Tracer};
 use crate::rng::{Domain, Rng};
 use crate::scene::{Scene, VplSettings};
-use crate::shading::{luminance, sample_cosine, sample_sphere, spawn_ray};
+use crate::shading::{
+    luminance, point_offset, sample_cosine, sample_sphere, spawn_ray, surface_point,
+};
 
 /// How a VPL emits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -48,6 +50,9 @@ pub struct Vpl {
     pub intensity: Vec3,
     /// How it emits.
     pub kind: VplKind,
+    /// How far shadow rays end off its surface (for a point light, how far short of it they
+    /// stop; 0 for a directional VPL): [`crate::shading::ray_offset`] of its triangle.
+    pub offset: f32,
 }
 
 /// The VPLs of a scene and what it took to make them.
@@ -144,32 +149,30 @@ struct Path {
 }
 
 /// Start a path: its emitter VPL and, if it continues, its first ray.
-fn start_path(
-    scene: &Scene,
-    sampler: &LightSampler,
-    settings: &VplSettings,
-    eps: f32,
-    rng: Rng,
-) -> Path {
+fn start_path(scene: &Scene, sampler: &LightSampler, settings: &VplSettings, rng: Rng) -> Path {
     let mut rng = rng;
     let (light, p_light) = sampler.sample(rng.next_f32());
     let (vpl, beta, ray) = match light {
         LightRef::Triangle(t) => {
-            let [a, b, c] = scene.triangle(t);
             let (u1, u2) = (rng.next_f32(), rng.next_f32());
             let su = u1.sqrt();
-            let p = a * (1.0 - su) + b * (su * (1.0 - u2)) + c * (su * u2);
+            let p = surface_point(&scene.triangle(t), su * (1.0 - u2), su * u2);
             let n = scene.normal(t);
             let intensity = scene.material(t).ke * (scene.area(t) / p_light);
             let dir = sample_cosine(n, rng.next_f32(), rng.next_f32());
             let vpl = Vpl {
-                position: p,
+                position: p.position,
                 normal: n,
                 intensity,
                 kind: VplKind::Oriented,
+                offset: p.offset,
             };
             // β = L_e cos θ / (p_light p_A pdf_ω) with pdf_ω = cos θ / π.
-            (Some(vpl), intensity * PI, spawn_ray(p, n, dir, eps))
+            (
+                Some(vpl),
+                intensity * PI,
+                spawn_ray(p.position, n, dir, p.offset),
+            )
         }
         LightRef::Point(i) => {
             // The light itself is one exact VPL of the set; the path only carries its power.
@@ -207,7 +210,6 @@ fn trace_paths(
     scene: &Scene,
     tracer: &dyn Tracer,
     settings: &VplSettings,
-    eps: f32,
     paths: &mut [Path],
 ) -> u64 {
     let mut rays = Vec::with_capacity(paths.len());
@@ -234,14 +236,15 @@ fn trace_paths(
                 path.alive = false;
                 continue;
             }
-            let p = scene.point_at(hit.prim, hit.u, hit.v);
+            let p = surface_point(&scene.triangle(hit.prim), hit.u, hit.v);
             let ng = scene.normal(hit.prim);
             let n = if ng.dot(path.ray.dir) < 0.0 { ng } else { -ng };
             path.vpls.push(Vpl {
-                position: p,
+                position: p.position,
                 normal: n,
                 intensity: path.beta * kd * (1.0 / PI),
                 kind: VplKind::Oriented,
+                offset: p.offset,
             });
             path.depth += 1;
             // Russian roulette on the albedo, then a cosine-weighted bounce (β *= k_d / q).
@@ -253,11 +256,22 @@ fn trace_paths(
             }
             path.beta *= kd / q;
             let dir = sample_cosine(n, path.rng.next_f32(), path.rng.next_f32());
-            path.ray = spawn_ray(p, n, dir, eps);
+            path.ray = spawn_ray(p.position, n, dir, p.offset);
         }
         active.retain(|&i| paths[i].alive);
     }
     traced
+}
+
+/// The diagonal of the box around the VPLs that have a position (all but directional ones);
+/// the light tree's length scale. 1 when there are none.
+pub fn extent(vpls: &[Vpl]) -> f32 {
+    let mut b = crate::scene::Bounds::EMPTY;
+    for v in vpls.iter().filter(|v| v.kind != VplKind::Directional) {
+        b.grow(v.position);
+    }
+    let d = b.diagonal().length();
+    if d > 0.0 { d } else { 1.0 }
 }
 
 /// Generate the scene's VPLs with `settings`, seeded by `seed`.
@@ -275,7 +289,6 @@ pub fn generate_with_progress(
 ) -> VplSet {
     const WAVEFRONT: usize = 256;
     let sampler = LightSampler::new(scene);
-    let eps = scene.ray_epsilon();
     let mut set = VplSet::default();
     // Point and directional lights are exact VPLs already: one each, at full strength.
     set.vpls.extend(scene.point_lights.iter().map(|l| Vpl {
@@ -283,6 +296,7 @@ pub fn generate_with_progress(
         normal: Vec3::Z,
         intensity: l.intensity,
         kind: VplKind::Omni,
+        offset: point_offset(l.position),
     }));
     set.vpls
         .extend(scene.directional_lights.iter().map(|l| Vpl {
@@ -290,6 +304,7 @@ pub fn generate_with_progress(
             normal: -l.direction,
             intensity: l.irradiance,
             kind: VplKind::Directional,
+            offset: 0.0,
         }));
     set.emitter_count = set.vpls.len();
     // Direct light only, and no area lights to sample: the exact lights are all there is.
@@ -319,12 +334,11 @@ pub fn generate_with_progress(
                             scene,
                             &sampler,
                             settings,
-                            eps,
                             Rng::new(seed, Domain::LightPath, k),
                         )
                     })
                     .collect();
-                let rays = trace_paths(scene, tracer, settings, eps, &mut paths);
+                let rays = trace_paths(scene, tracer, settings, &mut paths);
                 (paths, rays)
             })
             .collect();

@@ -8,7 +8,7 @@ use glam::Vec3;
 use crate::accel::Tracer;
 use crate::gather::GatherPoint;
 use crate::methods::lightcuts::representative;
-use crate::shading::{Shading, luminance, shadow_ray, unshadowed};
+use crate::shading::{luminance, shadow_ray, unshadowed};
 use crate::vpl::Vpl;
 
 /// What is known of an entry's visibility.
@@ -50,7 +50,6 @@ pub struct Reduced<'a> {
     /// Shadow rays traced per row.
     pub rays: Vec<u32>,
     tracer: &'a dyn Tracer,
-    shading: Shading,
 }
 
 impl<'a> Reduced<'a> {
@@ -62,7 +61,7 @@ impl<'a> Reduced<'a> {
         vpls: &[Vpl],
         scene: &crate::scene::Scene,
         tracer: &'a dyn Tracer,
-        shading: Shading,
+        d_min2: f32,
     ) -> Self {
         let (m, n) = (points.len(), nodes.len());
         let columns: Vec<Vpl> = nodes
@@ -76,7 +75,7 @@ impl<'a> Reduced<'a> {
                     p,
                     &scene.materials[p.material as usize],
                     c,
-                    shading.d_min2,
+                    d_min2,
                 ));
             }
         }
@@ -95,7 +94,6 @@ impl<'a> Reduced<'a> {
             state,
             rays: vec![0; m],
             tracer,
-            shading,
         }
     }
 
@@ -112,13 +110,11 @@ impl<'a> Reduced<'a> {
         let mut blocked = vec![false; BATCH];
         for chunk in entries.chunks(BATCH) {
             rays.clear();
-            rays.extend(chunk.iter().map(|&(i, j)| {
-                shadow_ray(
-                    &self.points[i as usize],
-                    &self.columns[j as usize],
-                    self.shading.epsilon,
-                )
-            }));
+            rays.extend(
+                chunk
+                    .iter()
+                    .map(|&(i, j)| shadow_ray(&self.points[i as usize], &self.columns[j as usize])),
+            );
             let out = &mut blocked[..chunk.len()];
             self.tracer.occluded(&rays, out);
             for (&(i, j), &b) in chunk.iter().zip(out.iter()) {

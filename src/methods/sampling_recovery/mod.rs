@@ -249,7 +249,7 @@ impl SamplingRecovery {
             ctx.vpls,
             ctx.scene,
             ctx.tracer,
-            ctx.shading,
+            ctx.shading.d_min2,
         );
         let (m, n) = (matrix.m, matrix.n);
         lap(&mut times, 1);
