@@ -409,10 +409,11 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
         }
         if report.passed() {
             println!(
-                "identical visibility: no unexplained disagreement, explained {} ≤ {:.0e} of {} rays",
+                "identical visibility: no unexplained disagreement, explained {} ≤ {:.0e} of {} rays ({} more stopped on a shared edge)",
                 report.explained(),
                 crosscheck::MAX_EXPLAINED_SHARE,
-                report.rays()
+                report.rays(),
+                report.shared_edges()
             );
             Ok(ExitCode::SUCCESS)
         } else {

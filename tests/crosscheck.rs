@@ -1,6 +1,8 @@
-//! Embree and the obvhs BVH give identical visibility on every scene in `scenes/`: the rays of
-//! a brute-force render (primary, light-path and every shadow ray) agree, but for edge grazes
-//! (at most 1e-5 of the rays) and with no unexplained disagreement.
+//! Embree and the obvhs BVH give identical visibility on every scene in `scenes/`, the hard
+//! ones of `scenes/stress/` included (20,000 thin occluders; 100 lights at the seams of walls,
+//! seen by a camera whose pixel centres lie on the seams): the rays of a brute-force render
+//! (primary, light-path and every shadow ray) agree, but for disagreements within the f32 error
+//! bound of the ray–triangle test (at most 1e-5 of the rays) and with no unexplained one.
 #![cfg(feature = "embree")]
 
 mod common;
@@ -28,7 +30,12 @@ fn every_scene_has_identical_visibility() {
     let mut files = Vec::new();
     scene_files(&common::scene_path(""), &mut files);
     files.sort();
-    assert!(files.len() >= 4, "{files:?}");
+    for hard in ["stress/thicket.toml", "stress/many-lights.toml"] {
+        assert!(
+            files.iter().any(|f| f.ends_with(hard)),
+            "{hard} is missing: {files:?}"
+        );
+    }
     let mut total_rays = 0;
     for file in &files {
         let mut scene = scene::load(file).unwrap_or_else(|e| {

@@ -3,18 +3,38 @@
 //!
 //! The rays are those of a brute-force render made with the first back end: the primary rays,
 //! the rays between light-path vertices of VPL generation, and every shadow ray of the gather.
-//! Each disagreement is re-tested in f64 and classified:
+//! Each disagreement is re-tested in f64 against the triangle a back end reported, and judged
+//! by how far that hit is from deciding differently, in scene units, against [`error_bound`]:
 //!
-//! - **edge graze**: the triangle one back end reported and the other missed is hit within
-//!   [`GRAZE`] (in barycentric terms) of one of its edges, or both reported triangles are hit at
-//!   the same `t` on an edge they share — single-precision tests may round either way there;
-//! - **interval endpoint**: that triangle is hit (in f64) within a relative 1e-6 of the ray's
-//!   `tnear` or `tfar`, where rounding decides whether it is in the interval;
-//! - **unexplained**: anything else — a back end reporting a triangle the ray does not hit in
-//!   f64, missing one it hits well inside, or disagreeing on the `t` of the same triangle —
-//!   which is a bug in one of the back ends or in our layers.
+//! - **shared edge**: both back ends stop the ray at the same point, up to the bound, on an edge
+//!   the two triangles they name share (a camera ray along a seam): no disagreement on
+//!   visibility, so not limited;
+//! - **edge graze**: the ray passes within the bound of an edge of the triangle (inside or
+//!   out; the distance between the ray's line and the edge's, which for a grazing ray is far
+//!   less than the distance in the plane), or both reported triangles are hit at the same
+//!   point, each on one of its edges;
+//! - **interval endpoint**: the hit is within the bound of the ray's `tnear` or `tfar` end,
+//!   measured across the triangle's plane;
+//! - **unexplained**: anything else — a back end reporting a triangle the ray misses by more
+//!   than the bound, missing one it hits by more than the bound inside, or disagreeing on the
+//!   `t` of the same triangle — which is a bug in one of the back ends or in our layers.
 //!
-//! Explained disagreements may be at most [`MAX_EXPLAINED_SHARE`] of the rays.
+//! ## The error bound
+//!
+//! Both back ends test in f32 after moving the triangle to the ray's origin (Embree's robust
+//! test shears it onto the ray as well). Moving and shearing round each coordinate once or
+//! twice, by at most u · (|v| + |o|) and u · t (u = 2⁻²⁴, v a vertex, o the origin, t the
+//! distance along the ray); the edge functions of the projected triangle, products of
+//! coordinates no larger than the triangle, add a few u of its size, itself at most twice its
+//! largest coordinate. So a test decides the side of an edge or plane correctly once the point
+//! is farther from it than a few u · (M + t), M the largest coordinate magnitude of the origin
+//! and vertices. [`error_bound`] is [`TEST_ERROR_ULPS`] = 32 such units, generous for both
+//! back ends together, and scale-free: the same multiple at the Cornell box's 1/100000 scale
+//! as at full size. The ray offset ([`crate::shading::OFFSET_ULPS`] = 256) is eight times as
+//! large, so a self-intersection through a too-small offset is never excused.
+//!
+//! Explained disagreements other than shared edges may be at most [`MAX_EXPLAINED_SHARE`] of
+//! the rays.
 
 use std::sync::Mutex;
 
@@ -29,8 +49,8 @@ use crate::scene::Scene;
 use crate::shading::{Shading, shadow_ray, unshadowed};
 use crate::vpl;
 
-/// Barycentric distance from an edge within which a disagreement counts as a graze.
-pub const GRAZE: f64 = 1e-5;
+/// The error bound of an f32 ray–triangle test, in units of u · (M + t) (module docs).
+pub const TEST_ERROR_ULPS: f64 = 32.0;
 
 /// Largest share of all rays that may disagree (explained) for the check to pass.
 pub const MAX_EXPLAINED_SHARE: f64 = 1e-5;
@@ -62,6 +82,9 @@ impl Category {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
+    /// Both back ends stop the ray at the same point, on an edge the two triangles share:
+    /// either triangle is right, and visibility is the same.
+    SharedEdge,
     /// Near an edge: rounding may go either way.
     EdgeGraze,
     /// At an end of the ray's interval: rounding may go either way.
@@ -87,7 +110,8 @@ pub struct Disagreement {
     pub second: u32,
     /// The verdict.
     pub verdict: Verdict,
-    /// Smallest barycentric distance to an edge among the triangles involved (f64).
+    /// Smallest distance (scene units, f64) of the hit from an edge among the triangles
+    /// involved.
     pub edge_distance: f64,
 }
 
@@ -98,6 +122,8 @@ pub struct CategoryCounts {
     pub rays: u64,
     /// Rays on which the back ends agree.
     pub agree: u64,
+    /// Rays both stop at one point on an edge two triangles share, each naming its own.
+    pub shared_edge: u64,
     /// Disagreements explained as edge grazes.
     pub edge_graze: u64,
     /// Disagreements explained as hits at an end of the interval.
@@ -126,7 +152,11 @@ impl Report {
     pub fn unexplained(&self) -> u64 {
         self.categories.iter().map(|(_, c)| c.unexplained).sum()
     }
-    /// All explained disagreements.
+    /// Rays stopped on a shared edge, each back end naming another of its triangles.
+    pub fn shared_edges(&self) -> u64 {
+        self.categories.iter().map(|(_, c)| c.shared_edge).sum()
+    }
+    /// All explained disagreements but shared edges (which are no disagreement on visibility).
     pub fn explained(&self) -> u64 {
         self.categories
             .iter()
@@ -142,32 +172,25 @@ impl Report {
 
     /// A plain-text table.
     pub fn table(&self) -> String {
-        let row = |name: &str, rays: u64, agree: u64, graze: u64, end: u64, unexplained: u64| {
-            format!("{name:<10} {rays:>12} {agree:>12} {graze:>11} {end:>9} {unexplained:>12}\n")
+        let row = |name: &str, n: &CategoryCounts| {
+            format!(
+                "{name:<10} {:>12} {:>12} {:>11} {:>11} {:>9} {:>12}\n",
+                n.rays, n.agree, n.shared_edge, n.edge_graze, n.endpoint, n.unexplained
+            )
         };
         let mut s = format!(
-            "{:<10} {:>12} {:>12} {:>11} {:>9} {:>12}\n",
-            "rays", "traced", "agree", "edge graze", "endpoint", "unexplained"
+            "{:<10} {:>12} {:>12} {:>11} {:>11} {:>9} {:>12}\n",
+            "rays", "traced", "agree", "shared edge", "edge graze", "endpoint", "unexplained"
         );
+        let mut total = Tally::default();
         for (c, n) in &self.categories {
-            s += &row(
-                c.name(),
-                n.rays,
-                n.agree,
-                n.edge_graze,
-                n.endpoint,
-                n.unexplained,
-            );
+            s += &row(c.name(), n);
+            total = total.merge(Tally {
+                counts: n.clone(),
+                examples: Vec::new(),
+            });
         }
-        let sum = |f: fn(&CategoryCounts) -> u64| self.categories.iter().map(|(_, c)| f(c)).sum();
-        s += &row(
-            "total",
-            self.rays(),
-            sum(|c| c.agree),
-            sum(|c| c.edge_graze),
-            sum(|c| c.endpoint),
-            self.unexplained(),
-        );
+        s += &row("total", &total.counts);
         s
     }
 }
@@ -208,54 +231,106 @@ impl Tracer for Recorder<'_> {
 /// Where a triangle a back end reported stands in an f64 re-test of the ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Standing {
-    /// Hit well inside, well inside the interval.
+    /// Hit farther than the error bound inside every edge and inside the interval.
     Inside,
-    /// Hit within [`GRAZE`] of an edge (inside or out), inside the interval.
+    /// Hit within the error bound of an edge (inside or out), inside the interval.
     Graze,
-    /// Hit (up to [`GRAZE`]) within a relative 1e-6 of `tnear` or `tfar`.
+    /// Hit (up to the bound) within the bound of `tnear` or `tfar`.
     Endpoint,
-    /// Not hit: outside the triangle by more than [`GRAZE`], or outside the interval.
+    /// Not hit: outside an edge by more than the bound, or outside the interval.
     Miss,
 }
 
-/// f64 re-test of triangle `prim` against `ray`: `t` along the ray's own direction and the
-/// smallest barycentric coordinate (negative outside the triangle).
-fn retest(scene: &Scene, prim: u32, ray: &Ray) -> Option<(f64, f64)> {
-    let [a, b, c] = scene.triangle(prim).map(|v| v.as_dvec3());
-    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
-    let (e1, e2) = (b - a, c - a);
-    let p = d.cross(e2);
-    let det = e1.dot(p);
-    if det == 0.0 {
-        return None;
-    }
-    let s = o - a;
-    let u = s.dot(p) / det;
-    let q = s.cross(e1);
-    let v = d.dot(q) / det;
-    let t = e2.dot(q) / det;
-    Some((t, u.min(v).min(1.0 - u - v)))
+/// The f64 re-test of one triangle against a ray.
+#[derive(Clone, Copy, Debug)]
+struct Retest {
+    /// Ray parameter of the plane hit, in units of the ray's direction.
+    t: f64,
+    /// Signed distance of the ray from the nearest edge, in scene units (negative outside the
+    /// triangle): the distance between the ray's line and the edge's line.
+    edge: f64,
+    /// How far the plane hit moves across the plane per unit of `t`: |n · dir|.
+    across: f64,
+    /// [`error_bound`] at this hit.
+    bound: f64,
 }
 
-/// The standing of `prim` on `ray`, with its f64 `t` and barycentric edge distance.
+/// The largest error, in scene units, of an f32 test of a triangle with vertices `v` against
+/// a ray from `origin`, at distance `distance` along it (module docs).
+pub fn error_bound(origin: Vec3, v: &[Vec3; 3], distance: f64) -> f64 {
+    let magnitude = [origin, v[0], v[1], v[2]]
+        .iter()
+        .map(|p| p.abs().max_element())
+        .fold(0.0f32, f32::max) as f64;
+    TEST_ERROR_ULPS * (f32::EPSILON as f64 / 2.0) * (magnitude + distance.abs())
+}
+
+/// Re-test triangle `prim` against `ray` in f64; `None` when the ray is parallel to its plane.
+fn retest(scene: &Scene, prim: u32, ray: &Ray) -> Option<Retest> {
+    let tri = scene.triangle(prim);
+    let [a, b, c] = tri.map(|v| v.as_dvec3());
+    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+    let normal = (b - a).cross(c - a);
+    let twice_area = normal.length();
+    let denom = normal.dot(d);
+    if denom == 0.0 {
+        return None;
+    }
+    let t = normal.dot(a - o) / denom;
+    let p = o + d * t;
+    let n = normal / twice_area;
+    // Per edge: which side the plane hit is on, and how far the ray passes from the edge's
+    // line (what a test in the ray's frame decides on; for a grazing ray much less than the
+    // distance in the plane). An edge parallel to the ray: the distance in the plane.
+    let edge = [(a, b), (b, c), (c, a)]
+        .iter()
+        .map(|&(x, y)| {
+            let e = y - x;
+            let in_plane = e.cross(p - x).dot(n) / e.length();
+            let w = e.cross(d);
+            let across_ray = if w.length_squared() > 0.0 {
+                w.dot(x - o).abs() / w.length()
+            } else {
+                in_plane.abs()
+            };
+            across_ray.min(in_plane.abs()).copysign(in_plane)
+        })
+        .fold(f64::INFINITY, f64::min);
+    Some(Retest {
+        t,
+        edge,
+        across: n.dot(d).abs(),
+        bound: error_bound(ray.origin, &tri, t * d.length()),
+    })
+}
+
+/// The standing of `prim` on `ray`, with its f64 `t` and its distance from the nearest edge.
 fn standing(scene: &Scene, prim: u32, ray: &Ray) -> (Standing, f64, f64) {
-    let Some((t, b)) = retest(scene, prim, ray) else {
+    let Some(r) = retest(scene, prim, ray) else {
         return (Standing::Miss, f64::INFINITY, f64::INFINITY);
     };
     let (lo, hi) = (ray.tnear as f64, ray.tfar as f64);
-    let near_end = |end: f64| (t - end).abs() <= 1e-6 * end.abs().max(t.abs()).max(1e-30);
-    let standing = if b < -GRAZE {
+    // How far the hit is from an end of the interval, across the plane (where rounding acts).
+    let near_end = |end: f64| (r.t - end).abs() * r.across <= r.bound;
+    let standing = if r.edge < -r.bound {
         Standing::Miss
     } else if near_end(lo) || (hi.is_finite() && near_end(hi)) {
         Standing::Endpoint
-    } else if t <= lo || t > hi {
+    } else if r.t <= lo || r.t > hi {
         Standing::Miss
-    } else if b <= GRAZE {
+    } else if r.edge <= r.bound {
         Standing::Graze
     } else {
         Standing::Inside
     };
-    (standing, t, b.abs())
+    (standing, r.t, r.edge.abs())
+}
+
+/// Whether the hits at `ta` on `a` and `tb` on `b` are one point up to the error bound.
+fn same_point(scene: &Scene, ray: &Ray, a: &Hit, b: &Hit, ta: f64, tb: f64) -> bool {
+    let length = ray.dir.as_dvec3().length();
+    let bound = |h: &Hit, t: f64| error_bound(ray.origin, &scene.triangle(h.prim), t * length);
+    (ta - tb).abs() * length <= bound(a, ta).max(bound(b, tb))
 }
 
 fn share_edge(scene: &Scene, p: u32, q: u32) -> bool {
@@ -290,10 +365,12 @@ fn classify_hits(scene: &Scene, ray: &Ray, a: &Hit, b: &Hit) -> (Verdict, f64) {
         return (Verdict::Unexplained, distance);
     }
     let verdict = match (sa, sb) {
-        (Some(x), Some(y)) if (x.1 - y.1).abs() <= 1e-6 * x.1.abs().max(y.1.abs()) => {
+        (Some(x), Some(y)) if same_point(scene, ray, a, b, x.1, y.1) => {
             // Two triangles at one depth: on an edge they share, or on the edge of each.
             let on_edges = x.0 != Standing::Inside && y.0 != Standing::Inside;
-            if on_edges && (share_edge(scene, a.prim, b.prim) || x.0 == y.0) {
+            if on_edges && share_edge(scene, a.prim, b.prim) {
+                Verdict::SharedEdge
+            } else if on_edges && x.0 == y.0 {
                 excuse(x.0)
             } else {
                 Verdict::Unexplained
@@ -328,6 +405,7 @@ impl Tally {
     fn merge(mut self, other: Tally) -> Tally {
         self.counts.rays += other.counts.rays;
         self.counts.agree += other.counts.agree;
+        self.counts.shared_edge += other.counts.shared_edge;
         self.counts.edge_graze += other.counts.edge_graze;
         self.counts.endpoint += other.counts.endpoint;
         self.counts.unexplained += other.counts.unexplained;
@@ -345,6 +423,7 @@ impl Tally {
         verdict: (Verdict, f64),
     ) {
         match verdict.0 {
+            Verdict::SharedEdge => self.counts.shared_edge += 1,
             Verdict::EdgeGraze => self.counts.edge_graze += 1,
             Verdict::Endpoint => self.counts.endpoint += 1,
             Verdict::Unexplained => self.counts.unexplained += 1,
@@ -532,7 +611,7 @@ mod tests {
         let on_edge = Ray::new(Vec3::new(0.3, 0.3, 1.0), down, 0.0, 5.0);
         assert_eq!(
             classify_hits(&s, &on_edge, &hit(0, 1.0), &hit(1, 1.0)).0,
-            Verdict::EdgeGraze
+            Verdict::SharedEdge
         );
         assert_eq!(
             classify_hits(&s, &on_edge, &hit(0, 1.0), &Hit::MISS).0,
@@ -552,12 +631,21 @@ mod tests {
             classify_hits(&s, &inside, &hit(0, 1.0), &hit(0, 1.5)).0,
             Verdict::Unexplained
         );
-        // Within 1e-6 of the outer edge y = 0.
+        // Within 1e-6 of the outer edge y = 0, inside the bound 32 u (1 + 1) ≈ 3.8e-6 …
         let near = Ray::new(Vec3::new(0.5, 1e-6, 1.0), down, 0.0, 5.0);
         assert_eq!(
             classify_hits(&s, &near, &Hit::MISS, &hit(0, 1.0)).0,
             Verdict::EdgeGraze
         );
+        // … but not 1e-5 inside it, nor 1e-5 outside.
+        for y in [1e-5, -1e-5] {
+            let r = Ray::new(Vec3::new(0.5, y, 1.0), down, 0.0, 5.0);
+            assert_eq!(
+                classify_hits(&s, &r, &Hit::MISS, &hit(0, 1.0)).0,
+                Verdict::Unexplained,
+                "{y}"
+            );
+        }
         // A hit exactly at tfar, well inside the triangle: an endpoint.
         let to_plane = Ray::new(Vec3::new(0.8, 0.2, 1.0), down, 0.0, 1.0);
         assert_eq!(
@@ -574,6 +662,34 @@ mod tests {
             classify_occlusion(&s, &inside, &Hit::MISS).0,
             Verdict::Unexplained
         );
+    }
+
+    #[test]
+    fn the_error_bound_scales_with_the_scene() {
+        // The same near-edge hit, 1e-6 of the scene's size from the edge, at three scales.
+        for scale in [1e-5f32, 1.0, 1e5] {
+            let mut s = quad_scene();
+            for p in &mut s.positions {
+                *p *= scale;
+            }
+            let hit = Hit {
+                t: scale,
+                prim: 0,
+                u: 0.0,
+                v: 0.0,
+            };
+            let down = Vec3::new(0.0, 0.0, -1.0);
+            let graze = Ray::new(Vec3::new(0.5, 1e-6, 1.0) * scale, down, 0.0, 5.0 * scale);
+            let inside = Ray::new(Vec3::new(0.5, 1e-4, 1.0) * scale, down, 0.0, 5.0 * scale);
+            assert_eq!(
+                classify_hits(&s, &graze, &Hit::MISS, &hit).0,
+                Verdict::EdgeGraze
+            );
+            assert_eq!(
+                classify_hits(&s, &inside, &Hit::MISS, &hit).0,
+                Verdict::Unexplained
+            );
+        }
     }
 
     /// A tracer that is wrong on purpose: it misses every ray heading towards +x.
