@@ -64,14 +64,22 @@ fn a_far_away_triangle_changes_no_pixel() {
                 };
                 let a = common::render(&plain, ta.as_ref(), &settings);
                 let b = common::render(&stray, tb.as_ref(), &settings);
-                let lit = a.image.pixels.iter().filter(|p| p.max_element() > 0.0).count();
+                let lit = a
+                    .image
+                    .pixels
+                    .iter()
+                    .filter(|p| p.max_element() > 0.0)
+                    .count();
                 assert!(lit > 1400, "{lit} of 1600 pixels lit");
                 assert!(
                     a.image.pixels == b.image.pixels,
                     "{backend} {method} (clamp in file: {clamp}): the stray triangle changed the image"
                 );
                 let warned = |r: &manylights::render::Rendered| {
-                    r.stats.warnings.iter().any(|w| w.contains("clamp_distance"))
+                    r.stats
+                        .warnings
+                        .iter()
+                        .any(|w| w.contains("clamp_distance"))
                 };
                 assert_eq!(warned(&a), !clamp, "{:?}", a.stats.warnings);
             }

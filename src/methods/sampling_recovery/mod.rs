@@ -9,8 +9,9 @@
 //!
 //! Steps, one file each, as the paper splits them: [`slicing`] (§2.1), [`cut`] (§2.2, the
 //! supplement's Eqs. 1–2), [`matrix`] (§2.3, unshadowed values), [`sampling`] (§2.4),
-//! [`prediction`] (§2.5), [`rank`] (§2.6), [`separation`] (§2.7, supplement §2), shading here
-//! (§2.8).
+//! [`prediction`] (§2.5), [`rank`] (§2.6), [`separation`] (§2.7, supplement §2) with
+//! [`recovery`] (which slices are separated, and whether the recovery or the prediction shades
+//! them), [`shade`] (§2.8). [`SamplingRecovery::slice`] is the list of the steps.
 //!
 //! Parameters (with defaults, see [`RecoveryParams`]): α = 0.0015, slice size 1024, cut cap
 //! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %,
@@ -41,14 +42,15 @@ pub mod cut;
 pub mod matrix;
 pub mod prediction;
 pub mod rank;
+pub mod recovery;
 pub mod sampling;
 pub mod separation;
+pub mod shade;
 pub mod slicing;
 
 use std::time::Instant;
 
-use glam::{DVec3, Vec3};
-use nalgebra::DMatrix;
+use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -251,7 +253,7 @@ impl SamplingRecovery {
             ctx.tracer,
             ctx.shading.d_min2,
         );
-        let (m, n) = (matrix.m, matrix.n);
+        let n = matrix.n;
         lap(&mut times, 1);
 
         // Step 4: sparse sampling with adaptive rounds; failed columns traced whole.
@@ -260,149 +262,56 @@ impl SamplingRecovery {
         trace_columns(&mut matrix, &sampling.failed);
         lap(&mut times, 2);
 
-        // [choice] Only slices whose predictions are measurably noisy are separated: where the
-        // expected energy of wrong predictions (each column's validation error on its
-        // untraced entries' U²) is below `min_noise` of the slice's, there is nothing sparse to
-        // find, and the low-rank fit could only add its truncation error.
-        let column_noise = |j: usize| -> f64 {
-            let e = sampling.column_error.get(j).copied().unwrap_or(0.0) as f64;
-            let u2: f64 = (0..m)
-                .filter(|&i| matrix.state[matrix.at(i, j)] == Entry::Unknown)
-                .map(|i| (matrix.u[matrix.at(i, j)] as f64).powi(2))
-                .sum();
-            e * u2
+        // Only noisy slices are separated; they hold out traced entries to test it on.
+        let noise = recovery::Noise::of(&matrix, &sampling.column_error);
+        let noisy = p.separation && noise.is_noisy(p.min_noise);
+        let held = recovery::HeldOut::take(&mut matrix, noisy, &mut rng);
+
+        // Step 5: prediction of the rest (D, Q).
+        let filled = {
+            let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
+            prediction::fill(&matrix, &predictor)
         };
-        let noise: f64 = (0..n).map(column_noise).sum();
-        let energy_total: f64 = matrix.u.iter().map(|&u| (u as f64).powi(2)).sum();
-        let noisy = p.separation && energy_total > 0.0 && noise / energy_total > p.min_noise;
-
-        // [choice] A noisy slice holds out a tenth of each column's traced entries: they are
-        // predicted and recovered like untraced ones, and decide whether the recovery beats the
-        // prediction on this slice.
-        let mut held = Vec::new();
-        for j in (0..n).filter(|_| noisy) {
-            let mut traced: Vec<usize> = (0..m)
-                .filter(|&i| matrix.state[matrix.at(i, j)].is_sampled())
-                .collect();
-            rng.shuffle(&mut traced);
-            for &i in traced.iter().take(traced.len() / 10) {
-                let k = matrix.at(i, j);
-                held.push((k, matrix.state[k]));
-                matrix.state[k] = Entry::Unknown;
-            }
-        }
-
-        // Step 5: prediction of the rest.
-        let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
-        let mut d = DMatrix::<f64>::zeros(m, n);
-        let mut q = DMatrix::<f64>::zeros(m, n);
-        let mut traced = vec![false; m * n];
-        let u_max = matrix.u.iter().copied().fold(0.0f32, f32::max) as f64;
-        for j in 0..n {
-            for i in 0..m {
-                let k = matrix.at(i, j);
-                let u = matrix.u[k] as f64;
-                match matrix.state[k] {
-                    Entry::Zero => {}
-                    Entry::Visible => {
-                        d[k] = u;
-                        traced[k] = true;
-                    }
-                    Entry::Blocked => traced[k] = true,
-                    Entry::Unknown => {
-                        let visible = predictor.vote(&matrix, i, j) >= 0.5;
-                        d[k] = if visible { u } else { 0.0 };
-                        if u > 1e-6 * u_max {
-                            q[k] = if visible { 1.0 / u } else { -1.0 / u };
-                        }
-                    }
-                }
-            }
-        }
-        drop(predictor);
-        for &(k, e) in &held {
-            matrix.state[k] = e;
-        }
+        held.restore(&mut matrix);
         lap(&mut times, 3);
 
         // Step 6: rank, keeping the energy that is not the predictions' expected noise.
-        let total = d.norm_squared();
-        let energy = if total > 0.0 {
-            (1.0 - noise / total).clamp(0.5, p.energy)
-        } else {
-            p.energy
-        };
         let rank = if noisy {
-            rank::estimate(&d, energy, p.max_rank, &mut rng)
+            let energy = noise.energy_to_keep(filled.d.norm_squared(), p.energy);
+            rank::estimate(&filled.d, energy, p.max_rank, &mut rng)
         } else {
-            rank::RankEstimate {
-                rank: 0,
-                y0: DMatrix::zeros(0, n),
-                singular_values: Vec::new(),
-            }
+            rank::RankEstimate::none(n)
         };
         lap(&mut times, 4);
 
-        // Step 7: separation; kept only if it predicts the held-out entries better than the
-        // prediction does.
+        // Step 7: separation, kept only if it predicts the held-out entries better.
         let separated = noisy.then(|| {
             separation::separate(
-                &d,
-                &q,
-                &traced,
+                &filled.d,
+                &filled.q,
+                &filled.traced,
                 rank.y0.clone(),
                 p.max_iterations,
                 p.tolerance,
             )
         });
         let report = separated.as_ref().map(|s| s.report).unwrap_or_default();
-        let recovered =
-            |s: &separation::Separated, k: usize| s.low_rank[k].clamp(0.0, matrix.u[k] as f64);
-        let (mut held_prediction, mut held_recovery) = (0.0, 0.0);
-        for &(k, e) in &held {
-            let truth = if e == Entry::Visible {
-                matrix.u[k] as f64
-            } else {
-                0.0
-            };
-            held_prediction += (d[k] - truth).powi(2);
-            if let Some(s) = &separated {
-                held_recovery += (recovered(s, k) - truth).powi(2);
-            }
-        }
-        let use_recovery = separated.is_some() && !report.failed && held_recovery < held_prediction;
-        let failed = !sampling.failed.is_empty();
+        let choice = held.choose(&matrix, filled.d.as_slice(), separated.as_ref());
         lap(&mut times, 5);
 
         // Step 8: shading from the recovered matrix (or the predicted one, when it won).
-        let mut radiance = vec![DVec3::ZERO; m];
-        for j in 0..n {
-            for (i, row) in radiance.iter_mut().enumerate() {
-                let k = matrix.at(i, j);
-                let v = match matrix.state[k] {
-                    Entry::Zero | Entry::Blocked => continue,
-                    Entry::Visible => 1.0,
-                    Entry::Unknown => {
-                        let l = match &separated {
-                            Some(s) if use_recovery => recovered(s, k),
-                            _ => d[k],
-                        };
-                        l / matrix.u[k] as f64
-                    }
-                };
-                *row += matrix.u_rgb[k].as_dvec3() * v;
-            }
-        }
+        let recovered = separated.as_ref().filter(|_| choice.use_recovery);
+        let radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
         lap(&mut times, 6);
 
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
         let traced_count = matrix.state.iter().filter(|e| e.is_sampled()).count();
         SliceResult {
             rows: rows.to_vec(),
-            radiance: radiance.into_iter().map(|r| r.as_vec3()).collect(),
+            radiance,
             rays: matrix.rays.clone(),
             report: SliceReport {
-                rows: m,
+                rows: matrix.m,
                 cut: n,
                 sampled_fraction: traced_count as f64 / nonzero.max(1) as f64,
                 rounds: sampling.rounds,
@@ -410,12 +319,12 @@ impl SamplingRecovery {
                 iterations: report.iterations,
                 residual: report.residual,
                 validation_error: sampling.worst_error,
-                failed,
+                failed: !sampling.failed.is_empty(),
                 repaired_columns: sampling.failed.len(),
-                recovery_used: use_recovery,
-                held_out: held.len(),
-                held_out_error_prediction: held_prediction.sqrt(),
-                held_out_error_recovery: held_recovery.sqrt(),
+                recovery_used: choice.use_recovery,
+                held_out: choice.held_out,
+                held_out_error_prediction: choice.prediction_error,
+                held_out_error_recovery: choice.recovery_error,
             },
             times,
         }

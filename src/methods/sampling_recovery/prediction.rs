@@ -9,6 +9,8 @@
 //! nearby point, columns a similar light), and a vote ≥ ½ predicts visible. An entry with no
 //! traced neighbour is predicted visible.
 
+use nalgebra::DMatrix;
+
 use super::matrix::{Entry, Reduced};
 use super::slicing::RowKey;
 
@@ -138,4 +140,46 @@ impl<'a> Predictor<'a> {
             (None, None) => 1.0,
         }
     }
+}
+
+/// Step 5's output, the matrices the separation works on.
+pub struct Filled {
+    /// D: traced entries exact, untraced ones `U_ij` where predicted visible, else 0.
+    pub d: DMatrix<f64>,
+    /// Q: ±1/U_ij on untraced entries predicted visible / blocked (0 where U ≈ 0 and on
+    /// traced entries), the weights of the separation's sphere constraint (methods.md §2.7).
+    pub q: DMatrix<f64>,
+    /// Which entries are traced (exact).
+    pub traced: Vec<bool>,
+}
+
+/// Fill D and Q: every untraced entry predicted by `predictor`.
+pub fn fill(matrix: &Reduced, predictor: &Predictor) -> Filled {
+    let (m, n) = (matrix.m, matrix.n);
+    let mut d = DMatrix::<f64>::zeros(m, n);
+    let mut q = DMatrix::<f64>::zeros(m, n);
+    let mut traced = vec![false; m * n];
+    let u_max = matrix.u.iter().copied().fold(0.0f32, f32::max) as f64;
+    for j in 0..n {
+        for i in 0..m {
+            let k = matrix.at(i, j);
+            let u = matrix.u[k] as f64;
+            match matrix.state[k] {
+                Entry::Zero => {}
+                Entry::Visible => {
+                    d[k] = u;
+                    traced[k] = true;
+                }
+                Entry::Blocked => traced[k] = true,
+                Entry::Unknown => {
+                    let visible = predictor.vote(matrix, i, j) >= 0.5;
+                    d[k] = if visible { u } else { 0.0 };
+                    if u > 1e-6 * u_max {
+                        q[k] = if visible { 1.0 / u } else { -1.0 / u };
+                    }
+                }
+            }
+        }
+    }
+    Filled { d, q, traced }
 }

@@ -27,6 +27,17 @@ pub struct RankEstimate {
     pub singular_values: Vec<f64>,
 }
 
+impl RankEstimate {
+    /// No estimate (a slice that is not separated): rank 0 over `n` columns.
+    pub fn none(n: usize) -> Self {
+        Self {
+            rank: 0,
+            y0: DMatrix::zeros(0, n),
+            singular_values: Vec::new(),
+        }
+    }
+}
+
 /// A standard normal number (Box–Muller).
 fn gaussian(rng: &mut Rng) -> f64 {
     let u1 = (rng.next_f32() as f64).max(1e-12);
