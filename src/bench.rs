@@ -14,10 +14,12 @@ use serde::Serialize;
 use crate::accel::{Backend, Hit, Ray, Tracer};
 use crate::camera::Camera;
 use crate::gather::{self, GatherPoints};
+use crate::offset::spawn_ray;
 use crate::rng::{Domain, Rng};
 use crate::scene::Scene;
-use crate::shading::{Shading, sample_cosine, shadow_ray, spawn_ray, unshadowed};
+use crate::shading::{Shading, shadow_ray, unshadowed};
 use crate::vpl;
+use crate::warp::sample_cosine;
 
 /// The kinds of rays benchmarked.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

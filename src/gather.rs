@@ -10,9 +10,9 @@ use rayon::prelude::*;
 
 use crate::accel::{Hit, Ray, Tracer};
 use crate::camera::Camera;
+use crate::offset::surface_point;
 use crate::rng::{Domain, Rng};
 use crate::scene::{Bounds, Scene};
-use crate::shading::surface_point;
 
 /// A primary hit: position, viewer-facing normal, direction to the eye, material, pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,7 +31,7 @@ pub struct GatherPoint {
     pub pixel: u32,
     /// Weight in its pixel (1 / spp).
     pub weight: f32,
-    /// How far rays start off the surface ([`crate::shading::ray_offset`] of its triangle).
+    /// How far rays start off the surface ([`crate::offset::ray_offset`] of its triangle).
     pub offset: f32,
 }
 

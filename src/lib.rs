@@ -7,13 +7,15 @@
 //! 3. [`camera`], [`gather`]: primary rays → gather points, the rows of the lighting matrix.
 //! 4. [`vpl`]: light tracing → VPLs, its columns.
 //! 5. [`light_tree`]: the VPLs clustered in a binary tree with bounds, for the cut methods.
-//! 6. [`shading`]: the one unshadowed-contribution function `U_ij` and ray-offset policy.
+//! 6. [`shading`]: the one unshadowed-contribution function `U_ij` and the one shadow ray,
+//!    between points placed by [`offset`], the one ray-offset policy.
 //! 7. [`methods`]: which entries of the matrix get a shadow ray, and how the rest are estimated.
 //! 8. [`film`], [`output`], [`stats`]: pixels, EXR/PNG files and the stats JSON;
 //!    [`report`]: error metrics against a reference.
 //!
 //! [`render::run`] strings these together; [`bench`] times the tracers on a render's rays.
-//! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`].
+//! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`],
+//! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -23,6 +25,9 @@ pub mod config;
 pub mod progress;
 pub mod scene;
 pub mod accel;
+pub mod color;
+pub mod warp;
+pub mod offset;
 pub mod camera;
 pub mod gather;
 pub mod vpl;

@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 
+use crate::color::luminance;
 use crate::film::Image;
-use crate::shading::luminance;
 
 /// Error metrics of an image against a reference of the same size.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]

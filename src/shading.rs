@@ -1,4 +1,4 @@
-//! The one shading function `U_ij` and the one ray-offset policy, used by every method.
+//! The one shading function `U_ij` and the one shadow ray, used by every method.
 //!
 //! `U_ij = I_j · f_r(x_i, ω_o, ω_ij) · cos θ_i · cos θ_j / max(d_ij², d_min²)` is the
 //! unshadowed contribution of VPL j to gather point i (methods.md §0); `A_ij = V_ij · U_ij`.
@@ -8,25 +8,11 @@
 //! BRDF: `f_r = k_d / π + k_s · (n + 2) / 2π · max(0, ω_r · ω_i)ⁿ`, with ω_r the mirror
 //! direction of ω_o (the normalised Phong lobe of Lafortune & Willems 1994).
 //!
-//! ## Ray offsets
-//!
-//! A point on a triangle rebuilt in f32 from barycentrics is off the true surface by a few
-//! units of rounding of the triangle's own coordinates, and an f32 ray–triangle test near it
-//! errs by as much; neither depends on the rest of the scene. So every point that rays leave
-//! from (gather points, VPLs) is placed by [`surface_point`]:
-//!
-//! - its offset, the distance rays start off the surface along the normal, is
-//!   [`OFFSET_ULPS`] units of rounding of the largest coordinate magnitude of its triangle
-//!   ([`ray_offset`]); a far-away triangle moves only its own points' offsets;
-//! - the point is pulled inside its triangle until it is at least twice its offset from each
-//!   edge, so that at a seam (a ceiling meeting a wall) the ray origin is on the room's side of
-//!   the neighbouring surface, not a rounding error behind it. Twice the offset keeps the
-//!   origin inside any corner wider than atan(1/2) ≈ 27°.
-//!
-//! A shadow ray runs from its gather point's offset origin to the VPL's offset point (for a
-//! point light, to the light itself, stopping its offset short).
+//! Shadow rays run between the offset points of [`crate::offset`]: from the gather point's
+//! offset origin to the VPL's offset point (for a point light, to the light itself, stopping
+//! its offset short).
 
-use std::f32::consts::{FRAC_1_PI, PI};
+use std::f32::consts::FRAC_1_PI;
 
 use glam::Vec3;
 
@@ -34,67 +20,6 @@ use crate::accel::{Ray, Tracer};
 use crate::gather::GatherPoint;
 use crate::scene::{Bounds, Material, Scene};
 use crate::vpl::{Vpl, VplKind};
-
-/// The ray offset in units of rounding (2⁻²⁴) of a triangle's largest coordinate magnitude:
-/// 256, about ten times the error bound of an f32 ray–triangle test at those coordinates
-/// (see `verify::crosscheck`).
-pub const OFFSET_ULPS: f32 = 256.0;
-
-/// Unit roundoff of f32.
-const UNIT_ROUNDOFF: f32 = f32::EPSILON / 2.0;
-
-/// The distance rays start off a surface point of the triangle with vertices `v`.
-#[inline]
-pub fn ray_offset(v: &[Vec3; 3]) -> f32 {
-    let magnitude = v[0].abs().max(v[1].abs()).max(v[2].abs()).max_element();
-    (OFFSET_ULPS * UNIT_ROUNDOFF * magnitude).max(f32::MIN_POSITIVE)
-}
-
-/// The distance rays start off (or stop short of) a point in free space, such as a point light.
-#[inline]
-pub fn point_offset(p: Vec3) -> f32 {
-    (OFFSET_ULPS * UNIT_ROUNDOFF * p.abs().max_element()).max(f32::MIN_POSITIVE)
-}
-
-/// A point on a triangle that rays may leave from.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SurfacePoint {
-    /// The point, at least `2 · offset` inside every edge of its triangle.
-    pub position: Vec3,
-    /// How far rays start off the surface ([`ray_offset`]).
-    pub offset: f32,
-}
-
-/// The point of the triangle with vertices `v` at barycentrics `(b1, b2)` (the weights of its
-/// second and third vertex), pulled inside the triangle as the offset policy requires.
-pub fn surface_point(v: &[Vec3; 3], b1: f32, b2: f32) -> SurfacePoint {
-    let offset = ray_offset(v);
-    let [a, b, c] = *v;
-    let mut bary = [1.0 - b1 - b2, b1, b2];
-    // Distance to the edge opposite vertex k is bary[k] · height[k], height = 2 · area / edge.
-    let twice_area = (b - a).cross(c - a).length();
-    let edges = [(c - b).length(), (a - c).length(), (b - a).length()];
-    let inset = 2.0 * offset;
-    let min_bary = edges.map(|e| inset * e / twice_area);
-    if (0..3).any(|k| bary[k] < min_bary[k]) {
-        let total: f32 = min_bary.iter().sum();
-        bary = if total < 1.0 {
-            // Shrink the triangle towards the region `bary ≥ min_bary`: points well inside stay
-            // where they are up to the inset, points near an edge move in by it.
-            let clamped = bary.map(|x| x.clamp(0.0, 1.0));
-            let sum: f32 = clamped.iter().sum();
-            let scale = (1.0 - total) / sum.max(f32::MIN_POSITIVE);
-            [0, 1, 2].map(|k| min_bary[k] + clamped[k] * scale)
-        } else {
-            // A triangle smaller than the inset: its centroid.
-            [1.0 / 3.0; 3]
-        };
-    }
-    SurfacePoint {
-        position: a + (b - a) * bary[1] + (c - a) * bary[2],
-        offset,
-    }
-}
 
 /// Scene-wide constants of shading: `d_min²`.
 #[derive(Clone, Copy, Debug)]
@@ -157,10 +82,38 @@ impl Shading {
     }
 }
 
+/// The normalisation of the Phong lobe of exponent `ns`: (ns + 2) / 2π.
+#[inline]
+pub fn lobe_norm(ns: f32) -> f32 {
+    (ns + 2.0) * 0.5 * FRAC_1_PI
+}
+
+/// The BRDF's diffuse part k_d / π (RGB).
+#[inline]
+pub fn diffuse_part(m: &Material) -> Vec3 {
+    m.kd * FRAC_1_PI
+}
+
+/// The peak of the BRDF's Phong lobe, k_s (n + 2) / 2π (RGB; zero for a diffuse material).
+#[inline]
+pub fn lobe_peak(m: &Material) -> Vec3 {
+    if m.is_glossy() {
+        m.ks * lobe_norm(m.ns)
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// The BRDF's largest value over all directions, per channel: k_d/π + k_s (n + 2)/2π.
+#[inline]
+pub fn brdf_peak(m: &Material) -> Vec3 {
+    diffuse_part(m) + lobe_peak(m)
+}
+
 /// The BRDF `f_r(ω_o, ω_i)` for unit `n`, `wo`, `wi` on the same side.
 #[inline]
 pub fn brdf(m: &Material, n: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
-    let diffuse = m.kd * FRAC_1_PI;
+    let diffuse = diffuse_part(m);
     if !m.is_glossy() {
         return diffuse;
     }
@@ -169,7 +122,7 @@ pub fn brdf(m: &Material, n: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
     if c <= 0.0 {
         return diffuse;
     }
-    diffuse + m.ks * ((m.ns + 2.0) * 0.5 * FRAC_1_PI * c.powf(m.ns))
+    diffuse + m.ks * (lobe_norm(m.ns) * c.powf(m.ns))
 }
 
 /// Direction from the gather point towards the VPL (unit) and the squared distance
@@ -212,24 +165,6 @@ pub fn unshadowed(gp: &GatherPoint, m: &Material, vpl: &Vpl, d_min2: f32) -> Vec
     vpl.intensity * brdf(m, gp.normal, gp.wo, wi) * geometry
 }
 
-/// Luminance (Rec. 709 weights), the scalar the matrix methods work in.
-#[inline]
-pub fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
-
-/// A ray leaving surface point `p` (normal `n`, offset `offset`) in direction `dir`, starting
-/// `offset` off the surface on the side `dir` leaves to.
-#[inline]
-pub fn spawn_ray(p: Vec3, n: Vec3, dir: Vec3, offset: f32) -> Ray {
-    let origin = if n.dot(dir) >= 0.0 {
-        p + n * offset
-    } else {
-        p - n * offset
-    };
-    Ray::new(origin, dir, 0.0, f32::INFINITY)
-}
-
 /// The shadow ray from gather point `gp` to `vpl`: from the gather point's offset origin to the
 /// VPL's offset point (for a point light, its offset short of the light; for a directional
 /// VPL, to infinity).
@@ -246,27 +181,12 @@ pub fn shadow_ray(gp: &GatherPoint, vpl: &Vpl) -> Ray {
     Ray::new(origin, d / len, 0.0, (len - short).max(0.0))
 }
 
-/// Uniform sampling of the hemisphere around `n` weighted by cosine (pdf cos θ / π).
-pub fn sample_cosine(n: Vec3, u1: f32, u2: f32) -> Vec3 {
-    let r = u1.sqrt();
-    let phi = 2.0 * PI * u2;
-    let (t, b) = n.any_orthonormal_pair();
-    let z = (1.0 - u1).max(0.0).sqrt();
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * z).normalize()
-}
-
-/// Uniform sampling of the unit sphere (pdf 1 / 4π).
-pub fn sample_sphere(u1: f32, u2: f32) -> Vec3 {
-    let z = 1.0 - 2.0 * u1;
-    let r = (1.0 - z * z).max(0.0).sqrt();
-    let phi = 2.0 * PI * u2;
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::{Domain, Rng};
+    use crate::warp::sample_sphere;
+    use std::f32::consts::PI;
 
     fn gp(n: Vec3) -> GatherPoint {
         GatherPoint {
@@ -372,84 +292,5 @@ mod tests {
         };
         let r = shadow_ray(&gp(Vec3::Y), &p);
         assert!((r.at(r.tfar).y - (3.0 - 0.02)).abs() < 1e-5);
-    }
-
-    #[test]
-    fn offsets_scale_with_the_triangle_not_the_scene() {
-        let tri = [Vec3::ZERO, Vec3::X, Vec3::Y];
-        let o = ray_offset(&tri);
-        assert_eq!(o, 256.0 * f32::EPSILON / 2.0);
-        // The same triangle far away, and scaled down: the offset follows its coordinates.
-        let far = tri.map(|v| v + Vec3::splat(1e6));
-        assert_eq!(ray_offset(&far), o * (1e6 + 1.0));
-        let tiny = tri.map(|v| v * 0.5f32.powi(20));
-        assert_eq!(ray_offset(&tiny), o * 0.5f32.powi(20));
-    }
-
-    #[test]
-    fn surface_points_keep_twice_their_offset_from_every_edge() {
-        for scale in [1e-5f32, 1.0, 1e4] {
-            let tri = [
-                Vec3::new(0.0, 0.0, 0.0),
-                Vec3::new(2.0, 0.0, 0.0),
-                Vec3::new(0.0, 1.0, 0.0),
-            ]
-            .map(|v| v * scale + Vec3::new(3.0, 5.0, 7.0) * scale);
-            // Corners, edge points and a point just outside an edge.
-            for (b1, b2) in [
-                (0.0, 0.0),
-                (1.0, 0.0),
-                (0.0, 1.0),
-                (0.5, 0.0),
-                (0.5, 0.5),
-                (-1e-7, 0.3),
-            ] {
-                let p = surface_point(&tri, b1, b2);
-                let local = (p.position - tri[0]) / scale;
-                // Distances to the three edges y = 0, x = 0 and x/2 + y = 1, in scene units.
-                let d = [
-                    local.y,
-                    local.x,
-                    (1.0 - local.x / 2.0 - local.y) * 2.0 / 5f32.sqrt(),
-                ]
-                .map(|d| d * scale);
-                for d in d {
-                    assert!(
-                        d >= 1.99 * p.offset,
-                        "{scale} {b1} {b2}: {d} < 2 × {}",
-                        p.offset
-                    );
-                }
-                assert!(local.z.abs() < 1e-3, "stays in the plane");
-            }
-            // A point well inside does not move.
-            let inside = surface_point(&tri, 0.25, 0.25);
-            let expected = tri[0] + (tri[1] - tri[0]) * 0.25 + (tri[2] - tri[0]) * 0.25;
-            assert_eq!(inside.position, expected);
-        }
-        // A triangle smaller than the inset collapses to its centroid.
-        let big = 1e6;
-        let sliver = [
-            Vec3::splat(big),
-            Vec3::splat(big) + Vec3::X * 0.01,
-            Vec3::splat(big) + Vec3::Y * 0.01,
-        ];
-        let p = surface_point(&sliver, 0.0, 0.0);
-        let centroid = (sliver[0] + sliver[1] + sliver[2]) / 3.0;
-        assert!((p.position - centroid).length() < 1e-1);
-    }
-
-    #[test]
-    fn cosine_samples_have_the_right_mean() {
-        let mut rng = Rng::new(0, Domain::Method, 1);
-        let n = Vec3::new(1.0, 1.0, 0.0).normalize();
-        let mut mean_cos = 0.0;
-        for _ in 0..100_000 {
-            let d = sample_cosine(n, rng.next_f32(), rng.next_f32());
-            assert!(d.dot(n) >= -1e-6);
-            mean_cos += d.dot(n) as f64;
-        }
-        // E[cos θ] under pdf cos θ / π is 2/3.
-        assert!((mean_cos / 100_000.0 - 2.0 / 3.0).abs() < 0.005);
     }
 }

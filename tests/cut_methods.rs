@@ -98,7 +98,7 @@ fn md_lightcuts_matches_brute_force_on_the_cornell_box() {
     // A cluster whose representative is unlike its VPLs puts a whole region 2–4 % off: over
     // seeds 1–3 the share within 2ε was 91.6, 98.7 and 99.2 % (relative MSE 1.9–2.9e-4).
     assert!(e.within_tolerance >= 0.9, "{e:?}");
-    let mean = |r: &Rendered| manylights::shading::luminance(r.image.mean()) as f64;
+    let mean = |r: &Rendered| manylights::color::luminance(r.image.mean()) as f64;
     assert!(
         (mean(&md) / mean(&reference) - 1.0).abs() < 0.01,
         "image means differ"

@@ -7,9 +7,9 @@ mod common;
 
 use glam::Vec3;
 use manylights::accel::{Backend, Hit, Ray};
+use manylights::color::luminance;
 use manylights::config::RenderSettings;
 use manylights::scene::Scene;
-use manylights::shading::luminance;
 
 /// Each scene: file under `scenes/`, triangles, emitter triangles (from `generate.py`).
 const SCENES: [(&str, usize, usize); 6] = [

@@ -27,8 +27,8 @@ use obvhs::triangle::Triangle;
 
 use super::{Backend, Hit, Ray, Tracer};
 use crate::error::{Error, Result};
+use crate::offset::ray_offset;
 use crate::scene::Scene;
-use crate::shading::ray_offset;
 
 /// obvhs's named build presets, fastest build first.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -30,7 +30,7 @@
 //! is farther from it than a few u · (M + t), M the largest coordinate magnitude of the origin
 //! and vertices. [`error_bound`] is [`TEST_ERROR_ULPS`] = 32 such units, generous for both
 //! back ends together, and scale-free: the same multiple at the Cornell box's 1/100000 scale
-//! as at full size. The ray offset ([`crate::shading::OFFSET_ULPS`] = 256) is eight times as
+//! as at full size. The ray offset ([`crate::offset::OFFSET_ULPS`] = 256) is eight times as
 //! large, so a self-intersection through a too-small offset is never excused.
 //!
 //! Explained disagreements other than shared edges may be at most [`MAX_EXPLAINED_SHARE`] of

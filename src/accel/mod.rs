@@ -11,7 +11,7 @@
 //! moves `tnear` up by one float when it measures that; obvhs is inclusive at both ends, so its
 //! layer moves `tfar` up by one float and rejects `t ≤ tnear` itself. A hit exactly at `tfar`
 //! counts on both back ends and a hit exactly at `tnear` on neither.
-//! Rays are built by the one offset policy in [`crate::shading`], so neither back end offsets.
+//! Rays are built by the one offset policy in [`crate::offset`], so neither back end offsets.
 //!
 //! The back end is chosen at run time ([`Backend`]), so that one binary can trace the same rays
 //! on both and compare them ([`crosscheck`]).

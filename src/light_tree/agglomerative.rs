@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::cone::angle_between;
 use super::{Cone, NONE, RawTree, leaf_cone, metric};
-use crate::shading::luminance;
+use crate::color::luminance;
 use crate::vpl::{Vpl, VplKind};
 
 /// Neighbours searched on each side.

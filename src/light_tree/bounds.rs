@@ -7,15 +7,14 @@
 //! bounded by 1. [`GatherCluster`] does the same for a cluster of receivers (Multidimensional
 //! Lightcuts), from the two boxes and cones.
 
-use std::f32::consts::FRAC_1_PI;
-
 use glam::Vec3;
 
 use super::Node;
 use super::cone::{Cone, max_cos_cone_box, max_cos_cone_cone, max_cos_in_box};
+use crate::color::luminance;
 use crate::gather::GatherPoint;
 use crate::scene::Material;
-use crate::shading::luminance;
+use crate::shading::{diffuse_part, lobe_peak};
 use crate::vpl::VplKind;
 
 /// Squared distance between boxes `[a_lo, a_hi]` and `[b_lo, b_hi]`.
@@ -48,12 +47,8 @@ impl Receiver {
             x: gp.position,
             n: gp.normal,
             wr: 2.0 * gp.normal.dot(gp.wo) * gp.normal - gp.wo,
-            diffuse: m.kd * FRAC_1_PI,
-            glossy: if m.is_glossy() {
-                m.ks * ((m.ns + 2.0) * 0.5 * FRAC_1_PI)
-            } else {
-                Vec3::ZERO
-            },
+            diffuse: diffuse_part(m),
+            glossy: lobe_peak(m),
             ns: m.ns,
         }
     }
@@ -141,11 +136,13 @@ impl GatherCluster {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::color::luminance;
     use crate::light_tree::tests::box_vpls;
     use crate::light_tree::{Builder, LightTree};
     use crate::rng::{Domain, Rng};
-    use crate::shading::{luminance, sample_sphere, unshadowed};
+    use crate::shading::unshadowed;
     use crate::vpl::Vpl;
+    use crate::warp::sample_sphere;
 
     #[test]
     fn bounds_hold_for_every_vpl_of_every_node() {

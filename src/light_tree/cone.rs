@@ -153,7 +153,7 @@ pub fn max_cos_cone_cone(a: &Cone, b: &Cone) -> f32 {
 mod tests {
     use super::*;
     use crate::rng::{Domain, Rng};
-    use crate::shading::sample_sphere;
+    use crate::warp::sample_sphere;
 
     fn random_dir(r: &mut Rng) -> Vec3 {
         sample_sphere(r.next_f32(), r.next_f32())

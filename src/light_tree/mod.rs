@@ -25,8 +25,8 @@ use glam::Vec3;
 
 pub use cone::Cone;
 
+use crate::color::luminance;
 use crate::rng::{Domain, Rng};
-use crate::shading::luminance;
 use crate::vpl::{Vpl, VplKind};
 
 /// Marks a missing child.
@@ -70,6 +70,16 @@ impl Node {
     /// Length of the bounding box's diagonal.
     pub fn diagonal(&self) -> f32 {
         (self.hi - self.lo).max(Vec3::ZERO).length()
+    }
+
+    /// The node's representative VPL (of `vpls`, the VPLs the tree was built over), carrying
+    /// the node's total intensity: the one VPL that stands for the cluster in a cut.
+    #[inline]
+    pub fn representative(&self, vpls: &[Vpl]) -> Vpl {
+        Vpl {
+            intensity: self.intensity,
+            ..vpls[self.rep as usize]
+        }
     }
 }
 
@@ -363,7 +373,7 @@ mod tests {
         (0..n)
             .map(|i| {
                 if i % 97 == 96 {
-                    let d = crate::shading::sample_sphere(r.next_f32(), r.next_f32());
+                    let d = crate::warp::sample_sphere(r.next_f32(), r.next_f32());
                     return Vpl {
                         position: Vec3::ZERO,
                         normal: Vec3::new(d.x, d.y.abs() + 0.5, d.z).normalize(),

@@ -8,7 +8,7 @@
 use glam::Vec3;
 
 use super::{Cone, NONE, RawTree, metric};
-use crate::shading::luminance;
+use crate::color::luminance;
 use crate::vpl::{Vpl, VplKind};
 
 /// Bins per dimension.

@@ -16,68 +16,25 @@
 //! box of directions; no perceptual (Weber) threshold beyond the relative ε; directional lights
 //! are clustered by direction only.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::time::Instant;
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
+use super::refine::{BoundedCut, Estimate, Ranked};
 use super::{Context, Method, MethodOutput};
 use crate::config::CutParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
+use crate::light_tree::LightTree;
 use crate::light_tree::bounds::Receiver;
-use crate::light_tree::{LightTree, Node};
 use crate::scene::Material;
-use crate::shading::{luminance, shadow_ray, unshadowed};
-use crate::vpl::Vpl;
+use crate::shading::{shadow_ray, unshadowed};
 
 /// The Lightcuts gather.
 pub struct Lightcuts {
     /// ε, the cut cap and the tree builder.
     pub params: CutParams,
-}
-
-/// A node of a cut, ordered by its error bound (largest first), ties by node id.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct CutEntry {
-    /// Upper bound of the node's error (luminance); 0 for a leaf.
-    pub bound: f32,
-    /// The node.
-    pub node: u32,
-    /// Its estimated contribution (with the representative's visibility).
-    pub estimate: Vec3,
-    /// Whether the representative is visible (so a child with the same one need not trace).
-    pub visible: bool,
-}
-
-impl PartialEq for CutEntry {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-impl Eq for CutEntry {}
-impl PartialOrd for CutEntry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for CutEntry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        self.bound
-            .total_cmp(&other.bound)
-            .then(other.node.cmp(&self.node))
-    }
-}
-
-/// A node's representative, carrying the node's total intensity.
-#[inline]
-pub(crate) fn representative(vpls: &[Vpl], node: &Node) -> Vpl {
-    Vpl {
-        intensity: node.intensity,
-        ..vpls[node.rep as usize]
-    }
 }
 
 /// The result of one gather point's cut.
@@ -99,10 +56,15 @@ struct CutPoint<'a> {
 impl CutPoint<'_> {
     /// Node `id`'s estimate and error bound, tracing a shadow ray unless the parent's
     /// visibility of the same representative (`inherited`: representative, visible) applies.
-    fn evaluate(&self, id: u32, inherited: Option<(u32, bool)>, rays: &mut u32) -> CutEntry {
+    fn evaluate(
+        &self,
+        id: u32,
+        inherited: Option<(u32, bool)>,
+        rays: &mut u32,
+    ) -> Ranked<u32, Estimate> {
         let ctx = self.ctx;
         let node = self.tree.node(id);
-        let rep = representative(ctx.vpls, node);
+        let rep = node.representative(ctx.vpls);
         let u = unshadowed(self.gp, self.m, &rep, ctx.shading.d_min2);
         let visible = if u.max_element() <= 0.0 {
             false
@@ -120,22 +82,24 @@ impl CutPoint<'_> {
         } else {
             self.receiver.bound(node, ctx.shading.d_min2)
         };
-        CutEntry {
-            bound,
-            node: id,
-            estimate: if visible { u } else { Vec3::ZERO },
-            visible,
+        Ranked {
+            key: bound,
+            id,
+            item: Estimate {
+                value: if visible { u } else { Vec3::ZERO },
+                visible,
+            },
         }
     }
 }
 
-/// The lightcut of one gather point.
+/// The lightcut of one gather point, in `cut` (emptied first).
 pub(crate) fn cut_point(
     ctx: &Context,
     tree: &LightTree,
     params: &CutParams,
     gp: &GatherPoint,
-    heap: &mut BinaryHeap<CutEntry>,
+    cut: &mut BoundedCut<u32>,
 ) -> PointCut {
     let m = &ctx.scene.materials[gp.material as usize];
     let point = CutPoint {
@@ -146,40 +110,21 @@ pub(crate) fn cut_point(
         receiver: Receiver::new(gp, m),
     };
     let mut rays = 0;
-    heap.clear();
-    let mut total = DVec3::ZERO;
+    cut.clear();
     for &root in &tree.roots {
-        let e = point.evaluate(root, None, &mut rays);
-        total += e.estimate.as_dvec3();
-        heap.push(e);
+        cut.push(point.evaluate(root, None, &mut rays));
     }
     // Refine the node with the largest bound until all are within ε of the estimate.
-    while heap.len() < params.max_cut {
-        let Some(top) = heap.peek().copied() else {
-            break;
-        };
-        if top.bound <= params.epsilon * luminance(total.as_vec3()) || top.bound <= 0.0 {
-            break;
-        }
-        heap.pop();
-        total -= top.estimate.as_dvec3();
-        let node = tree.node(top.node);
-        let parent_rep = Some((node.rep, top.visible));
-        for child in node.children {
-            let e = point.evaluate(child, parent_rep, &mut rays);
-            total += e.estimate.as_dvec3();
-            heap.push(e);
-        }
-    }
-    // Sum the final cut afresh (the running total only steered refinement), in node order so
-    // that the result does not depend on the heap's layout.
-    let mut entries: Vec<&CutEntry> = heap.iter().collect();
-    entries.sort_unstable_by_key(|e| e.node);
-    let radiance: DVec3 = entries.iter().map(|e| e.estimate.as_dvec3()).sum();
+    cut.refine(params.max_cut, |top| {
+        let node = tree.node(top.id);
+        let parent_rep = Some((node.rep, top.item.visible));
+        node.children
+            .map(|child| point.evaluate(child, parent_rep, &mut rays))
+    });
     PointCut {
-        radiance: radiance.as_vec3(),
+        radiance: cut.sum_in_order(|&node| node),
         rays,
-        size: heap.len() as u32,
+        size: cut.len() as u32,
     }
 }
 
@@ -200,10 +145,10 @@ impl Method for Lightcuts {
         let cuts: Vec<PointCut> = points
             .par_chunks(64)
             .flat_map_iter(|chunk| {
-                let mut heap = BinaryHeap::new();
+                let mut cut = BoundedCut::new(self.params.epsilon);
                 let out: Vec<PointCut> = chunk
                     .iter()
-                    .map(|gp| cut_point(ctx, tree, &self.params, gp, &mut heap))
+                    .map(|gp| cut_point(ctx, tree, &self.params, gp, &mut cut))
                     .collect();
                 bar.inc(chunk.len() as u64);
                 out

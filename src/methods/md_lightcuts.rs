@@ -18,13 +18,12 @@
 //! peak; the pixel estimate is spread over the pixel's gather points in proportion to their
 //! weights, so that the film sees per-point radiance like every other method.
 
-use std::collections::BinaryHeap;
 use std::time::Instant;
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
-use super::lightcuts::{CutEntry, representative};
+use super::refine::{BoundedCut, Estimate, Ranked};
 use super::{Context, Method, MethodOutput};
 use crate::config::CutParams;
 use crate::error::Result;
@@ -33,7 +32,7 @@ use crate::light_tree::bounds::{GatherCluster, Receiver};
 use crate::light_tree::cone::Cone;
 use crate::light_tree::{LightTree, NONE};
 use crate::rng::{Domain, Rng};
-use crate::shading::{luminance, shadow_ray, unshadowed};
+use crate::shading::{brdf_peak, shadow_ray, unshadowed};
 use crate::vpl::VplKind;
 
 /// The Multidimensional Lightcuts gather.
@@ -74,17 +73,6 @@ impl GatherNode {
     }
 }
 
-/// Per channel, the peak of the BRDF of `gp`'s material: k_d/π + k_s (n + 2)/2π.
-fn brdf_peak(ctx: &Context, gp: &GatherPoint) -> Vec3 {
-    let m = &ctx.scene.materials[gp.material as usize];
-    let glossy = if m.is_glossy() {
-        m.ks * ((m.ns + 2.0) * 0.5 * std::f32::consts::FRAC_1_PI)
-    } else {
-        Vec3::ZERO
-    };
-    m.kd * std::f32::consts::FRAC_1_PI + glossy
-}
-
 /// Build the gather tree of `points` (one pixel's), root first.
 fn gather_tree(ctx: &Context, points: &[GatherPoint], pixel: u32) -> Vec<GatherNode> {
     let mut nodes = Vec::with_capacity(2 * points.len());
@@ -109,7 +97,7 @@ fn build_gather(
                 lo: p.position,
                 hi: p.position,
                 cone: Cone::direction(p.normal),
-                brdf_max: brdf_peak(ctx, p),
+                brdf_max: brdf_peak(&ctx.scene.materials[p.material as usize]),
             },
             strength: p.weight,
             rep: idx[0],
@@ -171,35 +159,14 @@ fn build_gather(
     id
 }
 
-/// One pair of the product cut: the heap entry plus the gather side.
-#[derive(Clone, Copy)]
-struct Pair {
-    gather: u32,
-    entry: CutEntry,
-}
-
-impl PartialEq for Pair {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == std::cmp::Ordering::Equal
-    }
-}
-impl Eq for Pair {}
-impl PartialOrd for Pair {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Pair {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.entry.cmp(&o.entry).then(o.gather.cmp(&self.gather))
-    }
-}
-
 struct PixelCut {
     value: Vec3,
     rays: u32,
     size: u32,
 }
+
+/// A pair of the product cut: (light node, gather node), its bound and estimate.
+type Pair = Ranked<(u32, u32), Estimate>;
 
 /// The product cut of one pixel's gather points.
 fn cut_pixel(
@@ -212,13 +179,13 @@ fn cut_pixel(
     let mut rays = 0u32;
     let d_min2 = ctx.shading.d_min2;
     // Estimate and bound of (gather node g, light node l), reusing the parent's visibility when
-    // both representatives are unchanged.
+    // both representatives are unchanged. A pair's id is (light node, gather node).
     let mut evaluate = |g: u32, l: u32, inherited: Option<(u32, u32, bool)>| -> Pair {
         let gn = &gnodes[g as usize];
         let ln = tree.node(l);
         let gp = &points[gn.rep as usize];
         let m = &ctx.scene.materials[gp.material as usize];
-        let rep = representative(ctx.vpls, ln);
+        let rep = ln.representative(ctx.vpls);
         let u = unshadowed(gp, m, &rep, d_min2) * gn.strength;
         let visible = if u.max_element() <= 0.0 {
             false
@@ -239,35 +206,23 @@ fn cut_pixel(
         } else {
             gn.strength * gn.bounds.bound(ln, d_min2)
         };
-        Pair {
-            gather: g,
-            entry: CutEntry {
-                bound,
-                node: l,
-                estimate: if visible { u } else { Vec3::ZERO },
+        Ranked {
+            key: bound,
+            id: (l, g),
+            item: Estimate {
+                value: if visible { u } else { Vec3::ZERO },
                 visible,
             },
         }
     };
-    let mut heap = BinaryHeap::new();
-    let mut total = DVec3::ZERO;
+    let mut cut = BoundedCut::new(params.epsilon);
     for &root in &tree.roots {
-        let p = evaluate(0, root, None);
-        total += p.entry.estimate.as_dvec3();
-        heap.push(p);
+        cut.push(evaluate(0, root, None));
     }
-    while heap.len() < params.max_cut {
-        let Some(top) = heap.peek().copied() else {
-            break;
-        };
-        if top.entry.bound <= 0.0 || top.entry.bound <= params.epsilon * luminance(total.as_vec3())
-        {
-            break;
-        }
-        heap.pop();
-        total -= top.entry.estimate.as_dvec3();
-        let gn = gnodes[top.gather as usize];
-        let ln = *tree.node(top.entry.node);
+    cut.refine(params.max_cut, |top| {
+        let (l, g) = top.id;
+        let gn = gnodes[g as usize];
+        let ln = *tree.node(l);
         // Split the side with the larger extent, positional and angular (omni lights have no
         // orientation, directional ones no position).
         let angular = |cos_half: f32| tree.c * (1.0 - cos_half);
@@ -277,25 +232,17 @@ fn cut_pixel(
             VplKind::Oriented => ln.diagonal().hypot(angular(ln.cone.cos_half)),
         };
         let split_gather = !gn.is_leaf() && (ln.is_leaf() || gn.extent(tree.c) > light_extent);
-        let inherited = Some((gn.rep, ln.rep, top.entry.visible));
-        let children = if split_gather {
-            gn.children.map(|g| (g, top.entry.node))
+        let inherited = Some((gn.rep, ln.rep, top.item.visible));
+        if split_gather {
+            gn.children.map(|child| evaluate(child, l, inherited))
         } else {
-            ln.children.map(|l| (top.gather, l))
-        };
-        for (g, l) in children {
-            let p = evaluate(g, l, inherited);
-            total += p.entry.estimate.as_dvec3();
-            heap.push(p);
+            ln.children.map(|child| evaluate(g, child, inherited))
         }
-    }
-    let mut pairs: Vec<&Pair> = heap.iter().collect();
-    pairs.sort_unstable_by_key(|p| (p.gather, p.entry.node));
-    let value: DVec3 = pairs.iter().map(|p| p.entry.estimate.as_dvec3()).sum();
+    });
     PixelCut {
-        value: value.as_vec3(),
+        value: cut.sum_in_order(|&(l, g)| (g, l)),
         rays,
-        size: heap.len() as u32,
+        size: cut.len() as u32,
     }
 }
 

@@ -8,6 +8,7 @@
 pub mod brute_force;
 pub mod lightcuts;
 pub mod md_lightcuts;
+pub mod refine;
 pub mod sampling_recovery;
 
 use std::fmt;

@@ -20,11 +20,11 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::{Hit, Ray, Tracer};
+use crate::color::luminance;
+use crate::offset::{point_offset, spawn_ray, surface_point};
 use crate::rng::{Domain, Rng};
 use crate::scene::{Scene, VplSettings};
-use crate::shading::{
-    luminance, point_offset, sample_cosine, sample_sphere, spawn_ray, surface_point,
-};
+use crate::warp::{sample_cosine, sample_sphere};
 
 /// How a VPL emits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -51,7 +51,7 @@ pub struct Vpl {
     /// How it emits.
     pub kind: VplKind,
     /// How far shadow rays end off its surface (for a point light, how far short of it they
-    /// stop; 0 for a directional VPL): [`crate::shading::ray_offset`] of its triangle.
+    /// stop; 0 for a directional VPL): [`crate::offset::ray_offset`] of its triangle.
     pub offset: f32,
 }
 

@@ -12,14 +12,17 @@
 //! for nodes within that many list positions, which are the ones recomputed; colour is kept per
 //! channel until the luminance of `I_j ⊙ F_k(x)`.
 
-use std::collections::{BinaryHeap, HashMap};
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap, HashSet};
 
 use glam::Vec3;
 
+use crate::color::luminance;
 use crate::gather::GatherPoint;
 use crate::light_tree::{LightTree, NONE};
+use crate::methods::refine::{Ranked, Refinement, refine};
 use crate::scene::Scene;
-use crate::shading::{luminance, unshadowed};
+use crate::shading::unshadowed;
 use crate::vpl::Vpl;
 
 /// A slice's cut: its columns in tree order and each one's neighbourhood N(j).
@@ -31,27 +34,30 @@ pub struct SliceCut {
     pub nearby: Vec<(u32, u32)>,
 }
 
+/// Eq. 1, one way: of the nodes met walking away from j (their intensities `passed`, nearest
+/// first), how many belong to N(j) — those passed while their summed intensity stays ≤ `bound`
+/// (2 I_j) — walking at most `max_walk`.
+pub fn reach(bound: f32, passed: impl IntoIterator<Item = f32>, max_walk: usize) -> usize {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for lum in passed.into_iter().take(max_walk) {
+        sum += lum;
+        if sum > bound {
+            break;
+        }
+        n += 1;
+    }
+    n
+}
+
 /// Eq. 1 on a sequence: from position `j`, how far N(j) reaches left and right (as counts of
 /// positions), given intensities `lum` and at most `max_walk` positions each way.
 pub fn nearby_reach(lum: &[f32], j: usize, max_walk: usize) -> (usize, usize) {
     let bound = 2.0 * lum[j];
-    let (mut left, mut sum) = (0, 0.0);
-    while left < max_walk && j > left {
-        sum += lum[j - left - 1];
-        if sum > bound {
-            break;
-        }
-        left += 1;
-    }
-    let (mut right, mut sum) = (0, 0.0);
-    while right < max_walk && j + right + 1 < lum.len() {
-        sum += lum[j + right + 1];
-        if sum > bound {
-            break;
-        }
-        right += 1;
-    }
-    (left, right)
+    (
+        reach(bound, lum[..j].iter().rev().copied(), max_walk),
+        reach(bound, lum[j + 1..].iter().copied(), max_walk),
+    )
 }
 
 /// What the cut needs to know about its slice.
@@ -134,22 +140,20 @@ impl Borrowed<'_> {
 
 impl List {
     /// The slots of N(slot), walking the list (Eq. 1, capped).
-    fn nearby(&self, tree: &LightTree, slot: u32, max_walk: usize) -> Vec<u32> {
-        let bound = 2.0 * tree.node(self.node[slot as usize]).lum();
+    /// `lum` gives a node's intensity (luminance).
+    fn nearby(&self, lum: &impl Fn(u32) -> f32, slot: u32, max_walk: usize) -> Vec<u32> {
+        let bound = 2.0 * lum(self.node[slot as usize]);
         let mut out = vec![slot];
         for dir in [&self.prev, &self.next] {
-            let (mut s, mut sum) = (slot, 0.0);
-            for _ in 0..max_walk {
-                s = dir[s as usize];
-                if s == NONE {
-                    break;
-                }
-                sum += tree.node(self.node[s as usize]).lum();
-                if sum > bound {
-                    break;
-                }
-                out.push(s);
-            }
+            let walk = || {
+                std::iter::successors(Some(slot), |&s| {
+                    Some(dir[s as usize]).filter(|&t| t != NONE)
+                })
+                .skip(1)
+                .take(max_walk)
+            };
+            let passed = walk().map(|s| lum(self.node[s as usize]));
+            out.extend(walk().take(reach(bound, passed, max_walk)));
         }
         out
     }
@@ -158,30 +162,13 @@ impl List {
     fn gamma(&self, inputs: &CutInputs, borrowed: &mut Borrowed, slot: u32) -> f32 {
         let intensity = inputs.tree.node(self.node[slot as usize]).intensity;
         let mut g = 0.0f32;
-        for k in self.nearby(inputs.tree, slot, inputs.max_walk) {
+        let lum = |n: u32| inputs.tree.node(n).lum();
+        for k in self.nearby(&lum, slot, inputs.max_walk) {
             for f in borrowed.get(self.node[k as usize]) {
                 g = g.max(luminance(intensity * *f));
             }
         }
         g
-    }
-}
-
-#[derive(PartialEq)]
-struct Candidate {
-    gamma: f32,
-    slot: u32,
-    version: u32,
-}
-impl Eq for Candidate {}
-impl PartialOrd for Candidate {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Candidate {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.gamma.total_cmp(&o.gamma).then(o.slot.cmp(&self.slot))
     }
 }
 
@@ -193,26 +180,57 @@ impl Ord for Candidate {
 /// its representative is on the downward-facing lamp — would never be split. Starting below the
 /// root, from the brightest clusters, gives the borrowing of Eq. 1 something to borrow from.
 pub fn initial_cut(tree: &LightTree, size: usize) -> Vec<u32> {
-    let mut cut: Vec<u32> = tree.roots.clone();
-    let mut heap: BinaryHeap<(u32, u32)> = BinaryHeap::new();
-    let key = |id: u32| tree.node(id).lum().to_bits();
-    for &r in &tree.roots {
-        if !tree.node(r).is_leaf() {
-            heap.push((key(r), r));
-        }
+    /// Splits the brightest node (ties: the larger id, `Reverse`) until the cut has `size`.
+    struct Brightest<'a> {
+        tree: &'a LightTree,
+        split: HashSet<u32>,
+        count: usize,
     }
-    let mut split = std::collections::HashSet::new();
-    let mut count = cut.len();
-    while count < size {
-        let Some((_, id)) = heap.pop() else { break };
-        split.insert(id);
-        count += 1;
-        for c in tree.node(id).children {
-            if !tree.node(c).is_leaf() {
-                heap.push((key(c), c));
+    impl Refinement for Brightest<'_> {
+        type Id = Reverse<u32>;
+        type Item = ();
+        fn size(&self, _: usize) -> usize {
+            self.count
+        }
+        fn is_fine(&self, _: &Ranked<Reverse<u32>, ()>) -> bool {
+            false
+        }
+        fn split(
+            &mut self,
+            e: Ranked<Reverse<u32>, ()>,
+            heap: &mut BinaryHeap<Ranked<Reverse<u32>, ()>>,
+        ) {
+            let id = e.id.0;
+            self.split.insert(id);
+            self.count += 1;
+            for c in self.tree.node(id).children {
+                if !self.tree.node(c).is_leaf() {
+                    heap.push(brightness(self.tree, c));
+                }
             }
         }
     }
+    fn brightness(tree: &LightTree, id: u32) -> Ranked<Reverse<u32>, ()> {
+        Ranked {
+            key: tree.node(id).lum(),
+            id: Reverse(id),
+            item: (),
+        }
+    }
+    let mut cut: Vec<u32> = tree.roots.clone();
+    let mut heap: BinaryHeap<_> = tree
+        .roots
+        .iter()
+        .filter(|&&r| !tree.node(r).is_leaf())
+        .map(|&r| brightness(tree, r))
+        .collect();
+    let mut brightest = Brightest {
+        tree,
+        split: HashSet::new(),
+        count: cut.len(),
+    };
+    refine(&mut brightest, &mut heap, size);
+    let (split, count) = (brightest.split, brightest.count);
     // Expand the split nodes, keeping tree order.
     let mut out = Vec::with_capacity(count);
     let mut stack: Vec<u32> = cut.drain(..).rev().collect();
@@ -228,63 +246,55 @@ pub fn initial_cut(tree: &LightTree, size: usize) -> Vec<u32> {
     out
 }
 
-/// The cut of a slice.
-pub fn cut(inputs: &CutInputs) -> SliceCut {
-    let tree = inputs.tree;
-    let mut list = List {
-        node: Vec::new(),
-        prev: Vec::new(),
-        next: Vec::new(),
-        gamma: Vec::new(),
-        version: Vec::new(),
-    };
-    for (i, &root) in initial_cut(tree, inputs.initial_cut).iter().enumerate() {
-        list.node.push(root);
-        list.prev.push(if i == 0 { NONE } else { i as u32 - 1 });
-        list.next.push(NONE);
-        if i > 0 {
-            list.next[i - 1] = i as u32;
-        }
-        list.gamma.push(0.0);
-        list.version.push(0);
-    }
-    let mut borrowed = Borrowed {
-        inputs,
-        cache: HashMap::new(),
-    };
-    let mut heap = BinaryHeap::new();
-    let mut sum = 0.0f64;
-    let refresh = |list: &mut List,
-                   heap: &mut BinaryHeap<Candidate>,
-                   sum: &mut f64,
-                   slot: u32,
-                   borrowed: &mut Borrowed| {
-        let g = list.gamma(inputs, borrowed, slot);
-        *sum += g as f64 - list.gamma[slot as usize] as f64;
+/// The slice cut's refinement: entries are list slots keyed by Γ, with the slot's version
+/// when pushed (an entry whose slot changed since is stale).
+struct ByGamma<'a> {
+    inputs: &'a CutInputs<'a>,
+    list: List,
+    borrowed: Borrowed<'a>,
+    /// Σ_j Γ_j.
+    sum: f64,
+}
+
+impl ByGamma<'_> {
+    /// Recompute Γ of `slot` and push it if it can be split.
+    fn refresh(&mut self, heap: &mut BinaryHeap<Ranked<u32, u32>>, slot: u32) {
+        let list = &mut self.list;
+        let g = list.gamma(self.inputs, &mut self.borrowed, slot);
+        self.sum += g as f64 - list.gamma[slot as usize] as f64;
         list.gamma[slot as usize] = g;
         list.version[slot as usize] += 1;
-        if !tree.node(list.node[slot as usize]).is_leaf() {
-            heap.push(Candidate {
-                gamma: g,
-                slot,
-                version: list.version[slot as usize],
+        if !self.inputs.tree.node(list.node[slot as usize]).is_leaf() {
+            heap.push(Ranked {
+                key: g,
+                id: slot,
+                item: list.version[slot as usize],
             });
         }
-    };
-    for slot in 0..list.node.len() as u32 {
-        refresh(&mut list, &mut heap, &mut sum, slot, &mut borrowed);
     }
-    // Eq. 2: split the largest Γ_j while it exceeds α Σ Γ_j.
-    while list.node.len() < inputs.max_cut {
-        let Some(top) = heap.pop() else { break };
-        if top.version != list.version[top.slot as usize] {
-            continue;
-        }
-        if (top.gamma as f64) <= inputs.alpha as f64 * sum {
-            break;
-        }
-        let s = top.slot;
-        let [left, right] = tree.node(list.node[s as usize]).children;
+}
+
+impl Refinement for ByGamma<'_> {
+    type Id = u32;
+    type Item = u32;
+
+    fn size(&self, _: usize) -> usize {
+        self.list.node.len()
+    }
+
+    fn is_stale(&self, e: &Ranked<u32, u32>) -> bool {
+        e.item != self.list.version[e.id as usize]
+    }
+
+    fn is_fine(&self, largest: &Ranked<u32, u32>) -> bool {
+        (largest.key as f64) <= self.inputs.alpha as f64 * self.sum
+    }
+
+    fn split(&mut self, e: Ranked<u32, u32>, heap: &mut BinaryHeap<Ranked<u32, u32>>) {
+        let inputs = self.inputs;
+        let list = &mut self.list;
+        let s = e.id;
+        let [left, right] = inputs.tree.node(list.node[s as usize]).children;
         let t = list.node.len() as u32;
         let after = list.next[s as usize];
         list.node[s as usize] = left;
@@ -308,19 +318,57 @@ pub fn cut(inputs: &CutInputs) -> SliceCut {
         let mut slot = first;
         let mut past = 0;
         loop {
-            refresh(&mut list, &mut heap, &mut sum, slot, &mut borrowed);
+            self.refresh(heap, slot);
             if slot == t || past > 0 {
                 past += 1;
             }
             if past > inputs.max_walk + 1 {
                 break;
             }
-            match list.next[slot as usize] {
+            match self.list.next[slot as usize] {
                 NONE => break,
                 n => slot = n,
             }
         }
     }
+}
+
+/// The cut of a slice.
+pub fn cut(inputs: &CutInputs) -> SliceCut {
+    let tree = inputs.tree;
+    let mut list = List {
+        node: Vec::new(),
+        prev: Vec::new(),
+        next: Vec::new(),
+        gamma: Vec::new(),
+        version: Vec::new(),
+    };
+    for (i, &root) in initial_cut(tree, inputs.initial_cut).iter().enumerate() {
+        list.node.push(root);
+        list.prev.push(if i == 0 { NONE } else { i as u32 - 1 });
+        list.next.push(NONE);
+        if i > 0 {
+            list.next[i - 1] = i as u32;
+        }
+        list.gamma.push(0.0);
+        list.version.push(0);
+    }
+    let mut by_gamma = ByGamma {
+        inputs,
+        list,
+        borrowed: Borrowed {
+            inputs,
+            cache: HashMap::new(),
+        },
+        sum: 0.0,
+    };
+    let mut heap = BinaryHeap::new();
+    for slot in 0..by_gamma.list.node.len() as u32 {
+        by_gamma.refresh(&mut heap, slot);
+    }
+    // Eq. 2: split the largest Γ_j while it exceeds α Σ Γ_j.
+    refine(&mut by_gamma, &mut heap, inputs.max_cut);
+    let list = by_gamma.list;
     // The list in order, and N(j) as column ranges.
     let mut nodes = Vec::with_capacity(list.node.len());
     let mut slot = 0u32;
@@ -362,5 +410,45 @@ mod tests {
         assert_eq!(set(4), (-1, 2), "N(j+1) = {{j−1 … j+2}}");
         // The walk cap holds.
         assert_eq!(nearby_reach(&lum, 1, 1), (1, 1));
+    }
+
+    #[test]
+    fn the_cut_lists_walk_gives_figure_1_too() {
+        // The same six nodes as a doubly linked list, in an order the slots do not follow (as
+        // after splits): node k at slot order[k].
+        let lum = [8.0f32, 4.0, 2.0, 2.0, 2.0, 2.0];
+        let order = [3u32, 0, 5, 1, 4, 2];
+        let mut list = List {
+            node: vec![0; 6],
+            prev: vec![NONE; 6],
+            next: vec![NONE; 6],
+            gamma: vec![0.0; 6],
+            version: vec![0; 6],
+        };
+        for (k, &slot) in order.iter().enumerate() {
+            list.node[slot as usize] = k as u32;
+            if k > 0 {
+                list.prev[slot as usize] = order[k - 1];
+                list.next[order[k - 1] as usize] = slot;
+            }
+        }
+        let set = |j: usize| {
+            let mut nodes: Vec<i32> = list
+                .nearby(&|n| lum[n as usize], order[j], 16)
+                .iter()
+                .map(|&s| list.node[s as usize] as i32 - 3)
+                .collect();
+            nodes.sort_unstable();
+            nodes
+        };
+        assert_eq!(set(1), vec![-3, -2, -1, 0, 1, 2], "N(j−2)");
+        assert_eq!(set(2), vec![-2, -1, 0, 1], "N(j−1)");
+        assert_eq!(set(3), vec![-1, 0, 1, 2], "N(j)");
+        assert_eq!(set(4), vec![-1, 0, 1, 2], "N(j+1)");
+        assert_eq!(
+            list.nearby(&|n| lum[n as usize], order[1], 1).len(),
+            3,
+            "walk cap"
+        );
     }
 }

@@ -6,9 +6,9 @@
 use glam::Vec3;
 
 use crate::accel::Tracer;
+use crate::color::luminance;
 use crate::gather::GatherPoint;
-use crate::methods::lightcuts::representative;
-use crate::shading::{luminance, shadow_ray, unshadowed};
+use crate::shading::{shadow_ray, unshadowed};
 use crate::vpl::Vpl;
 
 /// What is known of an entry's visibility.
@@ -66,7 +66,7 @@ impl<'a> Reduced<'a> {
         let (m, n) = (points.len(), nodes.len());
         let columns: Vec<Vpl> = nodes
             .iter()
-            .map(|&id| representative(vpls, tree.node(id)))
+            .map(|&id| tree.node(id).representative(vpls))
             .collect();
         let mut u_rgb = Vec::with_capacity(m * n);
         for c in &columns {

@@ -1,0 +1,247 @@
+//! The one refinement loop of every cut: a max-heap of clusters, the largest split first.
+//!
+//! Lightcuts and Multidimensional Lightcuts refine by error bound until every cluster's bound is
+//! at most ε of the total estimate ([`BoundedCut`]); sampling-recovery's slice cut refines by
+//! Γ_j until the largest is at most α Σ Γ (supplement Eq. 2), and its starting cut by
+//! intensity. All of them rank clusters with [`Ranked`] and run [`refine`].
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::marker::PhantomData;
+
+use glam::{DVec3, Vec3};
+
+use crate::color::luminance;
+
+/// A heap entry: ordered by `key`, largest first, ties broken by the smaller `id`.
+#[derive(Clone, Copy, Debug)]
+pub struct Ranked<K, T> {
+    /// What the cut refines by (an error bound, Γ_j, an intensity).
+    pub key: f32,
+    /// The cluster (a light node, a list slot, a gather × light pair).
+    pub id: K,
+    /// What splitting it needs.
+    pub item: T,
+}
+
+impl<K: Ord, T> PartialEq for Ranked<K, T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl<K: Ord, T> Eq for Ranked<K, T> {}
+impl<K: Ord, T> PartialOrd for Ranked<K, T> {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl<K: Ord, T> Ord for Ranked<K, T> {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.key.total_cmp(&other.key).then(other.id.cmp(&self.id))
+    }
+}
+
+/// How one kind of cut refines.
+pub trait Refinement {
+    /// The clusters' ids.
+    type Id: Ord;
+    /// What an entry carries.
+    type Item;
+    /// The cut's size, given the heap's length.
+    fn size(&self, heap_len: usize) -> usize;
+    /// Whether an entry is out of date (its cluster changed since it was pushed): skipped.
+    fn is_stale(&self, _entry: &Ranked<Self::Id, Self::Item>) -> bool {
+        false
+    }
+    /// Whether the largest entry is fine enough to stop.
+    fn is_fine(&self, largest: &Ranked<Self::Id, Self::Item>) -> bool;
+    /// Replace `entry` by what it splits into, pushing the new entries.
+    fn split(
+        &mut self,
+        entry: Ranked<Self::Id, Self::Item>,
+        heap: &mut BinaryHeap<Ranked<Self::Id, Self::Item>>,
+    );
+}
+
+/// Refine the cut in `heap`: while it is smaller than `max`, split its largest entry, until
+/// that entry is fine or nothing is left to split.
+pub fn refine<R: Refinement>(r: &mut R, heap: &mut BinaryHeap<Ranked<R::Id, R::Item>>, max: usize) {
+    while r.size(heap.len()) < max {
+        let Some(top) = heap.peek() else { break };
+        if r.is_stale(top) {
+            heap.pop();
+            continue;
+        }
+        if r.is_fine(top) {
+            break;
+        }
+        let top = heap.pop().expect("peeked");
+        r.split(top, heap);
+    }
+}
+
+/// A cluster's estimate: its representative's contribution scaled to the cluster, with the
+/// representative's visibility.
+#[derive(Clone, Copy, Debug)]
+pub struct Estimate {
+    /// The estimated contribution (zero when the representative is blocked).
+    pub value: Vec3,
+    /// Whether the representative is visible (so a child with the same one need not trace).
+    pub visible: bool,
+}
+
+/// A Lightcuts cut: clusters keyed by their error bound (luminance; 0 for a cluster that
+/// cannot be split), refined until every bound is at most ε × the total estimate (Walter et al.
+/// 2005 §3).
+pub struct BoundedCut<K> {
+    heap: BinaryHeap<Ranked<K, Estimate>>,
+    total: DVec3,
+    epsilon: f32,
+}
+
+impl<K: Ord + Copy> BoundedCut<K> {
+    /// An empty cut with relative error ε.
+    pub fn new(epsilon: f32) -> Self {
+        Self {
+            heap: BinaryHeap::new(),
+            total: DVec3::ZERO,
+            epsilon,
+        }
+    }
+
+    /// Empty the cut, keeping its memory.
+    pub fn clear(&mut self) {
+        self.heap.clear();
+        self.total = DVec3::ZERO;
+    }
+
+    /// Add a cluster (a root of the cut).
+    pub fn push(&mut self, e: Ranked<K, Estimate>) {
+        self.total += e.item.value.as_dvec3();
+        self.heap.push(e);
+    }
+
+    /// Refine until every bound is within ε of the estimate or the cut holds `max` clusters;
+    /// `split` evaluates a cluster's two children.
+    pub fn refine(
+        &mut self,
+        max: usize,
+        split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+    ) {
+        let mut by_bound = ByBound {
+            total: &mut self.total,
+            epsilon: self.epsilon,
+            split,
+            id: PhantomData,
+        };
+        refine(&mut by_bound, &mut self.heap, max);
+    }
+
+    /// Clusters in the cut.
+    pub fn len(&self) -> usize {
+        self.heap.len()
+    }
+
+    /// Whether the cut is empty.
+    pub fn is_empty(&self) -> bool {
+        self.heap.is_empty()
+    }
+
+    /// The cut's estimate, summed afresh in the order of `order` (the running total only
+    /// steers refinement), so that it does not depend on the heap's layout.
+    pub fn sum_in_order<O: Ord>(&self, order: impl Fn(&K) -> O) -> Vec3 {
+        let mut entries: Vec<&Ranked<K, Estimate>> = self.heap.iter().collect();
+        entries.sort_unstable_by_key(|e| order(&e.id));
+        let sum: DVec3 = entries.iter().map(|e| e.item.value.as_dvec3()).sum();
+        sum.as_vec3()
+    }
+}
+
+struct ByBound<'a, K, F> {
+    total: &'a mut DVec3,
+    epsilon: f32,
+    split: F,
+    id: PhantomData<fn() -> K>,
+}
+
+impl<K: Ord + Copy, F> Refinement for ByBound<'_, K, F>
+where
+    F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+{
+    type Id = K;
+    type Item = Estimate;
+
+    fn size(&self, heap_len: usize) -> usize {
+        heap_len
+    }
+
+    fn is_fine(&self, largest: &Ranked<K, Estimate>) -> bool {
+        largest.key <= self.epsilon * luminance(self.total.as_vec3()) || largest.key <= 0.0
+    }
+
+    fn split(&mut self, e: Ranked<K, Estimate>, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
+        *self.total -= e.item.value.as_dvec3();
+        for child in (self.split)(&e) {
+            *self.total += child.item.value.as_dvec3();
+            heap.push(child);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_largest_key_comes_first_and_ties_go_to_the_smaller_id() {
+        let mut heap = BinaryHeap::new();
+        for (key, id) in [(1.0, 5u32), (3.0, 7), (3.0, 2), (2.0, 1)] {
+            heap.push(Ranked { key, id, item: () });
+        }
+        let order: Vec<u32> = std::iter::from_fn(|| heap.pop().map(|e| e.id)).collect();
+        assert_eq!(order, vec![2, 7, 1, 5]);
+    }
+
+    /// A binary tree of 2^depth leaves over [0, 1) whose cluster `(level, i)` has bound
+    /// 2^-level and estimate equal to its width.
+    fn halves(epsilon: f32, max: usize) -> BoundedCut<(u32, u32)> {
+        let estimate = |level: u32| Estimate {
+            value: Vec3::splat(0.5f32.powi(level as i32)),
+            visible: true,
+        };
+        let bound = |level: u32| {
+            if level >= 10 {
+                0.0
+            } else {
+                0.5f32.powi(level as i32)
+            }
+        };
+        let mut cut = BoundedCut::new(epsilon);
+        cut.push(Ranked {
+            key: bound(0),
+            id: (0, 0),
+            item: estimate(0),
+        });
+        cut.refine(max, |e| {
+            let (level, i) = e.id;
+            [0, 1].map(|c| Ranked {
+                key: bound(level + 1),
+                id: (level + 1, 2 * i + c),
+                item: estimate(level + 1),
+            })
+        });
+        cut
+    }
+
+    #[test]
+    fn a_bounded_cut_stops_at_epsilon_or_at_its_cap() {
+        // Total estimate 1 throughout: every bound must end ≤ ε = 1/8, i.e. level ≥ 3: 8 nodes.
+        let cut = halves(0.125, 1000);
+        assert_eq!(cut.len(), 8);
+        assert_eq!(cut.sum_in_order(|&id| id), Vec3::ONE);
+        // The cap stops it first.
+        assert_eq!(halves(0.125, 5).len(), 5);
+        // ε = 0: refined to the leaves (bound 0) at level 10.
+        assert_eq!(halves(0.0, 4096).len(), 1024);
+    }
+}
