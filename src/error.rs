@@ -6,13 +6,15 @@ use std::path::{Path, PathBuf};
 /// Every error the library reports.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    /// A file could not be read or written. The system's message is part of this error's
+    /// text and deliberately not its `source()`, so that a chain printer (anyhow's `{:#}`)
+    /// does not print it twice.
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// What the system said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A scene, mesh or material file is malformed or describes something we cannot render.
     #[error("{location}: {message}")]
@@ -75,7 +77,7 @@ impl Error {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         Error::Io {
             path: path.to_path_buf(),
-            source,
+            cause: source,
         }
     }
 }

@@ -12,7 +12,8 @@
 //! 8. [`film`], [`output`], [`stats`]: pixels, EXR/PNG files and the stats JSON;
 //!    [`report`]: error metrics against a reference.
 //!
-//! [`render::run`] strings these together; [`bench`] times the tracers on a render's rays.
+//! [`render::run`] strings these together, after [`memory`] has estimated what the render
+//! needs; [`bench`] times the tracers on a render's rays.
 //! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`].
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -33,5 +34,6 @@ pub mod film;
 pub mod output;
 pub mod stats;
 pub mod report;
+pub mod memory;
 pub mod render;
 pub mod bench;

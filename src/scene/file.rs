@@ -43,7 +43,7 @@ use serde::Deserialize;
 
 use super::{
     CameraSettings, DirectionalLight, Material, Mesh, PointLight, Scene, SceneBuilder, VplSettings,
-    obj, ply,
+    input, obj, ply,
 };
 use crate::error::{Error, Result};
 
@@ -121,10 +121,18 @@ fn default_ns() -> f32 {
     1.0
 }
 
-/// Load a scene file and every mesh it names.
+/// Load a scene file and every mesh it names, within the default memory limit
+/// ([`crate::memory::default_limit`]).
 pub fn load(path: &Path) -> Result<Scene> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let file: SceneFile = toml::from_str(&text).map_err(|e| {
+    load_limited(path, crate::memory::default_limit())
+}
+
+/// Load a scene file and every mesh it names; a file larger than `max_memory` bytes, or a PLY
+/// whose header declares a mesh larger than that, is refused before it is read.
+pub fn load_limited(path: &Path, max_memory: u64) -> Result<Scene> {
+    let bytes = input::read(path, max_memory)?;
+    let text = input::text(path, &bytes)?;
+    let file: SceneFile = toml::from_str(text).map_err(|e| {
         let line = e
             .span()
             .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
@@ -157,7 +165,7 @@ pub fn load(path: &Path) -> Result<Scene> {
     // A file named twice (instances of one model) is read once.
     let mut cache = HashMap::new();
     for m in &file.mesh {
-        let mesh = load_mesh(path, dir, m, &mut cache, &mut warnings)?;
+        let mesh = load_mesh(path, dir, m, max_memory, &mut cache, &mut warnings)?;
         builder = builder.mesh(mesh);
     }
     for l in file.point_light {
@@ -176,6 +184,7 @@ fn load_mesh(
     scene_path: &Path,
     dir: &Path,
     m: &MeshFile,
+    max_memory: u64,
     cache: &mut HashMap<PathBuf, Mesh>,
     warnings: &mut Vec<String>,
 ) -> Result<Mesh> {
@@ -183,7 +192,7 @@ fn load_mesh(
     let mut mesh = match cache.get(&file) {
         Some(mesh) => mesh.clone(),
         None => {
-            let mesh = read_mesh(scene_path, &file, m, warnings)?;
+            let mesh = read_mesh(scene_path, &file, m, max_memory, warnings)?;
             cache.insert(file.clone(), mesh.clone());
             mesh
         }
@@ -197,13 +206,14 @@ fn read_mesh(
     scene_path: &Path,
     file: &Path,
     m: &MeshFile,
+    max_memory: u64,
     warnings: &mut Vec<String>,
 ) -> Result<Mesh> {
     let name = file.to_string_lossy().to_lowercase();
     let mesh = if name.ends_with(".obj") {
-        obj::read(file, m.material.is_some(), warnings)?
+        obj::read(file, m.material.is_some(), max_memory, warnings)?
     } else if name.ends_with(".ply") || name.ends_with(".ply.gz") {
-        let p = ply::read(file)?;
+        let p = ply::read(file, max_memory)?;
         if m.material.is_none() {
             return Err(Error::scene(
                 scene_path,
@@ -247,6 +257,13 @@ fn apply_material_and_transform(scene_path: &Path, m: &MeshFile, mesh: &mut Mesh
             ns: mf.ns,
             ke: mf.ke,
         };
+        material.check().map_err(|e| {
+            Error::scene(
+                scene_path,
+                None,
+                format!("mesh '{}': [mesh.material]: {e}", m.file.display()),
+            )
+        })?;
         mesh.materials = vec![material];
         mesh.material_of.iter_mut().for_each(|i| *i = 0);
     }
@@ -281,8 +298,34 @@ fn apply_material_and_transform(scene_path: &Path, m: &MeshFile, mesh: &mut Mesh
         * Mat3::from_rotation_y(r.y.to_radians())
         * Mat3::from_rotation_x(r.x.to_radians());
     if scale != Vec3::ONE || r != Vec3::ZERO || t != Vec3::ZERO {
-        for p in &mut mesh.positions {
+        for (i, p) in mesh.positions.iter_mut().enumerate() {
+            let original = *p;
             *p = rotation * (*p * scale) + t;
+            if !p.is_finite() || p.abs().max_element() > super::MAX_COORDINATE {
+                let what = if p.is_finite() {
+                    format!(
+                        "beyond ±{:e}, where squared distances overflow f32",
+                        super::MAX_COORDINATE
+                    )
+                } else {
+                    "not finite: the transform overflows f32".to_string()
+                };
+                return Err(Error::scene(
+                    scene_path,
+                    None,
+                    format!(
+                        "mesh '{}': scale {:?}, rotate {:?} and translate {:?} move vertex {} from \
+                         {:?} to {:?}, {what}",
+                        m.file.display(),
+                        scale.to_array(),
+                        r.to_array(),
+                        t.to_array(),
+                        i + 1,
+                        original.to_array(),
+                        p.to_array(),
+                    ),
+                ));
+            }
         }
         // A mirroring scale flips the winding, and with it emitters' sides: keep them.
         if scale.x * scale.y * scale.z < 0.0 {

@@ -11,8 +11,10 @@
 //!   (Mitsuba 3's convention).
 
 mod file;
+mod input;
 mod obj;
 mod ply;
+mod range;
 
 use std::path::{Path, PathBuf};
 
@@ -21,7 +23,54 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-pub use file::load;
+pub use file::{load, load_limited};
+pub use range::RadianceBound;
+
+/// The largest reflectance component (`Kd`, `Ks`) accepted. Physical surfaces reflect at most
+/// 1 (more is accepted with a warning); above 1 a light path's throughput grows by up to the
+/// reflectance at every bounce (Russian roulette cannot stop it), so [`MAX_DEPTH`] − 1 = 63
+/// bounces multiply it by up to `R⁶³`. `R = 2` keeps that within 2⁶³, half of f32's exponent
+/// range (2¹²⁸), leaving the other half for the lights' power, the geometry term and the sums
+/// over VPLs and pixels; `Kd 1e30` would overflow at the second bounce.
+pub const MAX_REFLECTANCE: f32 = 2.0;
+
+/// The largest Phong exponent `Ns` accepted (2²⁴). The lobe `cosⁿ α` of a larger exponent is
+/// narrower than the spacing of f32 directions near the mirror direction (`1 − cos α ≥ 2⁻²⁴`
+/// for any representable `cos α < 1`), so it cannot be resolved, while its normalisation
+/// `(n + 2) / 2π` keeps growing.
+pub const MAX_PHONG_EXPONENT: f32 = 16_777_216.0;
+
+/// The largest coordinate magnitude accepted (1e18), after a mesh's transform. Squared
+/// distances and edge cross products reach `12 M²` for coordinates of magnitude `M`, which
+/// overflows f32 (3.4e38) from `M ≈ 5e18`.
+pub const MAX_COORDINATE: f32 = 1e18;
+
+/// A number for messages: plain when moderate, in scientific notation when huge or tiny.
+pub(crate) fn number(x: f32) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// Check the values of a material key (`Kd`, `Ks`, `Ke`, `Ns`; colour components or one
+/// exponent, already known to be finite and ≥ 0) against the limits above.
+pub(crate) fn check_value(key: &str, values: &[f32]) -> std::result::Result<(), String> {
+    let largest = values.iter().copied().fold(0.0f32, f32::max);
+    match key {
+        "Kd" | "Ks" if largest > MAX_REFLECTANCE => Err(format!(
+            "{key} component {} is above {MAX_REFLECTANCE}: a surface cannot reflect that much \
+             light (physical values are at most 1), and light paths would overflow",
+            number(largest)
+        )),
+        "Ns" if largest > MAX_PHONG_EXPONENT => Err(format!(
+            "Ns {} is above 2^24 = {MAX_PHONG_EXPONENT}, a lobe narrower than f32 directions resolve",
+            number(largest)
+        )),
+        _ => Ok(()),
+    }
+}
 
 /// Surface material: diffuse (Kd), a normalised Phong lobe (Ks, Ns) and emission (Ke).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,6 +131,10 @@ impl Material {
                 self.name, self.ns
             ));
         }
+        for (key, v) in [("Kd", self.kd.to_array()), ("Ks", self.ks.to_array())] {
+            check_value(key, &v).map_err(|e| format!("material '{}': {e}", self.name))?;
+        }
+        check_value("Ns", &[self.ns]).map_err(|e| format!("material '{}': {e}", self.name))?;
         let mut warnings = Vec::new();
         let total = self.kd + self.ks;
         if total.max_element() > 1.0 {
@@ -214,6 +267,8 @@ pub struct Scene {
     pub material_of: Vec<u32>,
     /// All materials.
     pub materials: Vec<Material>,
+    /// Per material, the mesh file it came from (for messages).
+    pub material_sources: Vec<PathBuf>,
     /// Triangles whose material emits, in triangle order.
     pub emitters: Vec<u32>,
     /// Point lights.
@@ -381,6 +436,7 @@ impl SceneBuilder {
         let mut triangles = Vec::new();
         let mut material_of = Vec::new();
         let mut materials: Vec<Material> = Vec::new();
+        let mut material_sources = Vec::new();
         let mut bounds = Bounds::EMPTY;
         for mesh in self.meshes {
             let base = u32::try_from(positions.len())
@@ -399,6 +455,22 @@ impl SceneBuilder {
                     None,
                     format!(
                         "vertex {} has a non-finite coordinate {:?}",
+                        i + 1,
+                        mesh.positions[i]
+                    ),
+                ));
+            }
+            if let Some(i) = mesh
+                .positions
+                .iter()
+                .position(|p| p.abs().max_element() > MAX_COORDINATE)
+            {
+                return Err(Error::scene(
+                    &mesh.source,
+                    None,
+                    format!(
+                        "vertex {} at {:?} is beyond ±{MAX_COORDINATE:e}, where squared distances \
+                         overflow f32",
                         i + 1,
                         mesh.positions[i]
                     ),
@@ -451,6 +523,7 @@ impl SceneBuilder {
                 ));
             }
             positions.extend(mesh.positions);
+            material_sources.extend(mesh.materials.iter().map(|_| mesh.source.clone()));
             materials.extend(mesh.materials);
         }
         if triangles.is_empty() {
@@ -505,6 +578,7 @@ impl SceneBuilder {
             triangles,
             material_of,
             materials,
+            material_sources,
             emitters,
             point_lights,
             directional_lights,

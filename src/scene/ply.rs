@@ -5,11 +5,12 @@
 //! or `vertex_index`); polygons are split into triangle fans; every other element and property
 //! is skipped. PLY carries no materials: the scene file gives one.
 
-use std::io::Read;
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
 use glam::Vec3;
 
+use super::input;
 use crate::error::{Error, Result};
 
 /// Positions and triangles of a PLY file.
@@ -55,6 +56,17 @@ impl Scalar {
         })
     }
 
+    /// The largest list length a count of this type can give.
+    fn max_count(self) -> usize {
+        match self {
+            Scalar::I8 => i8::MAX as usize,
+            Scalar::U8 => u8::MAX as usize,
+            Scalar::I16 => i16::MAX as usize,
+            Scalar::U16 => u16::MAX as usize,
+            _ => usize::MAX,
+        }
+    }
+
     fn size(self) -> usize {
         match self {
             Scalar::I8 | Scalar::U8 => 1,
@@ -76,36 +88,60 @@ struct Element {
     name: String,
     count: usize,
     properties: Vec<Property>,
+    /// The header line that declares it.
+    line: usize,
 }
 
-/// The largest PLY body we decompress (4 GiB).
-const MAX_DECOMPRESSED: u64 = 4 << 30;
+/// Longest list (polygon) we read: a face with more vertices than this is malformed.
+const MAX_LIST: usize = 1 << 16;
 
-/// Read a `.ply` or `.ply.gz` file.
-pub fn read(path: &Path) -> Result<PlyMesh> {
-    let raw = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let bytes = if raw.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::GzDecoder::new(&raw[..])
-            .take(MAX_DECOMPRESSED + 1)
-            .read_to_end(&mut out)
-            .map_err(|e| Error::scene(path, None, format!("gzip: {e}")))?;
-        if out.len() as u64 > MAX_DECOMPRESSED {
-            return Err(Error::scene(
-                path,
-                None,
-                format!("decompresses to more than {} GiB", MAX_DECOMPRESSED >> 30),
-            ));
-        }
-        out
+/// Longest header we read (real headers are a few hundred bytes).
+const MAX_HEADER: u64 = 1 << 20;
+
+/// Most bytes one ASCII value may take, separators included (`-1.2345678901234567e-308` is
+/// 24): a line longer than its values allow is refused instead of buffered.
+const MAX_ASCII_VALUE: usize = 64;
+
+/// Longest ASCII line we buffer, whatever its values allow (16 MiB).
+const MAX_ASCII_LINE: usize = 1 << 24;
+
+/// Bytes the mesh needs per declared vertex and face while the scene is assembled (12 per
+/// position, 12 + 4 per triangle and material index, held up to three times: the reader's
+/// mesh, the loader's cache and the scene).
+const MESH_BYTES_PER_VERTEX: u64 = 3 * 12;
+const MESH_BYTES_PER_FACE: u64 = 3 * 16;
+
+/// Read a `.ply` or `.ply.gz` file whose mesh must fit in `max_memory` bytes.
+///
+/// The body is parsed as it streams in (from the file or the gzip decoder), item by item as
+/// the header declares them, and reading stops after the last declared item: the
+/// decompressed size is bounded by what the header may declare (at most [`MAX_LIST`] values
+/// per list, [`MAX_ASCII_VALUE`] bytes per ASCII value), never held in memory whole, and a
+/// gzip bomb behind a small header is never inflated. A header that declares a mesh larger
+/// than `max_memory` is refused before any of its body is read, and polygons that fan into
+/// more triangles than the limit allows are refused as they are read.
+pub fn read(path: &Path, max_memory: u64) -> Result<PlyMesh> {
+    let (file, len) = input::open(path, max_memory)?;
+    let mut reader = BufReader::new(file);
+    let magic = reader.fill_buf().map_err(|e| Error::io(path, e))?;
+    if magic.starts_with(&[0x1f, 0x8b]) {
+        let gz = BufReader::new(flate2::bufread::GzDecoder::new(reader));
+        parse(path, gz, None, max_memory)
     } else {
-        raw
-    };
-    parse(path, &bytes)
+        parse(path, reader, Some(len), max_memory)
+    }
 }
 
-fn parse(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
-    let (format, elements, body, header_lines) = parse_header(path, bytes)?;
+/// Parse a PLY stream; `len` is its length when known (an uncompressed file), so that counts
+/// the body cannot hold are refused before reading it.
+fn parse<R: BufRead>(path: &Path, mut r: R, len: Option<u64>, max_memory: u64) -> Result<PlyMesh> {
+    let header = parse_header(path, &mut r)?;
+    let Header {
+        format,
+        elements,
+        lines: header_lines,
+        bytes: header_bytes,
+    } = header;
     let vertex = elements.iter().position(|e| e.name == "vertex");
     let face = elements.iter().position(|e| e.name == "face");
     let (Some(vertex), Some(face)) = (vertex, face) else {
@@ -138,64 +174,101 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
             "PLY face element lacks a vertex_indices list",
         ));
     };
-    // The header's counts must fit the body before anything is allocated for them.
-    let (needed, available) = match format {
-        Format::Ascii => {
-            let items: usize = elements
-                .iter()
-                .map(|e| e.count)
-                .fold(0, usize::saturating_add);
-            (items, body.iter().filter(|&&b| b == b'\n').count() + 1)
-        }
-        Format::BinaryLe | Format::BinaryBe => {
-            let bytes = elements.iter().fold(0usize, |acc, e| {
-                let record: usize = e
-                    .properties
-                    .iter()
-                    .map(|p| match p {
-                        Property::Scalar(_, t) => t.size(),
-                        Property::List(_, c, _) => c.size(),
-                    })
-                    .sum();
-                acc.saturating_add(e.count.saturating_mul(record))
-            });
-            (bytes, body.len())
-        }
+    let (vertex_count, face_count) = (elements[vertex].count, elements[face].count);
+    // The header's counts must fit the body before anything is allocated for them: every
+    // binary item takes at least its scalars and list counts, every ASCII value at least a
+    // character and a separator.
+    let min_bytes = |e: &Element| -> u64 {
+        let record: u64 = e
+            .properties
+            .iter()
+            .map(|p| match (format, p) {
+                (Format::Ascii, _) => 2,
+                (_, Property::Scalar(_, t)) => t.size() as u64,
+                (_, Property::List(_, c, _)) => c.size() as u64,
+            })
+            .sum();
+        (e.count as u64).saturating_mul(record)
     };
-    if needed > available {
+    let needed = elements
+        .iter()
+        .map(min_bytes)
+        .fold(0u64, u64::saturating_add);
+    if let Some(len) = len
+        && needed > len.saturating_sub(header_bytes).saturating_add(1)
+    {
         return Err(Error::scene(
             path,
             None,
             format!(
-                "the header promises {} vertices and {} faces, more than the file holds",
-                elements[vertex].count, elements[face].count
+                "the header promises {vertex_count} vertices and {face_count} faces, more than the file holds"
             ),
         ));
     }
+    if vertex_count > u32::MAX as usize {
+        return Err(Error::scene(
+            path,
+            None,
+            format!(
+                "the header declares {vertex_count} vertices, more than the 2³² that 32-bit indices can name"
+            ),
+        ));
+    }
+    let mesh_bytes = (vertex_count as u64)
+        .saturating_mul(MESH_BYTES_PER_VERTEX)
+        .saturating_add((face_count as u64).saturating_mul(MESH_BYTES_PER_FACE));
+    if mesh_bytes > max_memory {
+        return Err(Error::scene(
+            path,
+            None,
+            format!(
+                "the header declares {vertex_count} vertices and {face_count} faces, a mesh of at \
+                 least {} bytes, more than the memory limit of {max_memory} bytes (raise it with --max-memory)",
+                mesh_bytes
+            ),
+        ));
+    }
+    let max_triangles = (max_memory.saturating_sub(vertex_count as u64 * MESH_BYTES_PER_VERTEX)
+        / MESH_BYTES_PER_FACE)
+        .min(usize::MAX as u64) as usize;
+    // Reserve for what the body can hold (or a modest start when its length is unknown).
+    let room = len.map_or(1 << 20, |l| (l.saturating_sub(header_bytes) / 12) as usize);
     let mut mesh = PlyMesh {
-        positions: Vec::with_capacity(elements[vertex].count.min(body.len() / 12)),
-        triangles: Vec::with_capacity(elements[face].count.min(body.len() / 12)),
+        positions: Vec::with_capacity(vertex_count.min(room)),
+        triangles: Vec::with_capacity(face_count.min(room)),
     };
-    let mut reader: Box<dyn ValueReader> = match format {
-        Format::Ascii => Box::new(AsciiReader::new(path, body, header_lines)?),
-        Format::BinaryLe => Box::new(BinaryReader {
+    let mut reader: Box<dyn ValueReader + '_> = match format {
+        Format::Ascii => Box::new(AsciiReader {
             path,
-            bytes: body,
+            r: &mut r,
+            line: String::new(),
             pos: 0,
-            big_endian: false,
+            line_no: header_lines,
         }),
-        Format::BinaryBe => Box::new(BinaryReader {
+        Format::BinaryLe | Format::BinaryBe => Box::new(BinaryReader {
             path,
-            bytes: body,
+            r: &mut r,
             pos: 0,
-            big_endian: true,
+            big_endian: format == Format::BinaryBe,
         }),
     };
-    let vertex_count = elements[vertex].count;
     let mut polygon = Vec::new();
     for (e, element) in elements.iter().enumerate() {
+        // Longest line an ASCII item of this element may have.
+        let max_values: usize = element
+            .properties
+            .iter()
+            .map(|p| match p {
+                Property::Scalar(..) => 1,
+                Property::List(_, c, _) => 1 + c.max_count().min(MAX_LIST),
+            })
+            .sum();
         for item in 0..element.count {
-            reader.start_item();
+            reader.start_item(
+                max_values
+                    .saturating_mul(MAX_ASCII_VALUE)
+                    .min(MAX_ASCII_LINE),
+            )?;
             let mut p = [0.0f64; 3];
             for (k, prop) in element.properties.iter().enumerate() {
                 match prop {
@@ -213,8 +286,10 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
                     }
                     Property::List(_, count_ty, ty) => {
                         let n = reader.value(*count_ty)?;
-                        if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
-                            return Err(reader.error(format!("bad list length {n}")));
+                        if !(0.0..=MAX_LIST as f64).contains(&n) || n.fract() != 0.0 {
+                            return Err(
+                                reader.error(format!("bad list length {n} (at most {MAX_LIST})"))
+                            );
                         }
                         polygon.clear();
                         for _ in 0..n as usize {
@@ -241,6 +316,13 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
                             for i in 1..idx.len() - 1 {
                                 mesh.triangles.push([idx[0], idx[i], idx[i + 1]]);
                             }
+                            // Polygons fan into more triangles than faces: keep to the limit.
+                            if mesh.triangles.len() > max_triangles {
+                                return Err(reader.error(format!(
+                                    "the faces fan into more than {max_triangles} triangles, more than \
+                                     the memory limit of {max_memory} bytes allows (raise it with --max-memory)"
+                                )));
+                            }
                         }
                     }
                 }
@@ -259,27 +341,41 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
     Ok(mesh)
 }
 
-type Header<'a> = (Format, Vec<Element>, &'a [u8], usize);
+/// A parsed header: format, elements, and how many lines and bytes it took.
+struct Header {
+    format: Format,
+    elements: Vec<Element>,
+    lines: usize,
+    bytes: u64,
+}
 
-fn parse_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<Header<'a>> {
-    let mut pos = 0;
+fn parse_header<R: BufRead>(path: &Path, r: &mut R) -> Result<Header> {
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
     let mut line_no = 0;
+    let mut consumed = 0u64;
+    let mut buf = Vec::new();
     loop {
-        let Some(len) = bytes[pos..].iter().position(|&b| b == b'\n') else {
-            return Err(Error::scene(
-                path,
-                Some(line_no + 1),
-                "PLY header has no end_header",
-            ));
-        };
+        buf.clear();
+        let n = r
+            .by_ref()
+            .take(MAX_HEADER - consumed)
+            .read_until(b'\n', &mut buf)
+            .map_err(|e| read_error(path, e))?;
+        consumed += n as u64;
+        if buf.last() != Some(&b'\n') {
+            let why = if consumed >= MAX_HEADER {
+                format!("PLY header is longer than {MAX_HEADER} bytes")
+            } else {
+                "PLY header has no end_header".to_string()
+            };
+            return Err(Error::scene(path, Some(line_no + 1), why));
+        }
         line_no += 1;
-        let line = std::str::from_utf8(&bytes[pos..pos + len])
+        let line = std::str::from_utf8(&buf[..buf.len() - 1])
             .map_err(|_| Error::scene(path, Some(line_no), "PLY header is not text"))?
             .trim_end_matches('\r')
             .trim();
-        pos += len + 1;
         let err = |m: String| Err(Error::scene(path, Some(line_no), m));
         let words: Vec<&str> = line.split_whitespace().collect();
         if line_no == 1 {
@@ -288,6 +384,19 @@ fn parse_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<Header<'a>> {
             }
             continue;
         }
+        // An element that declares items but no properties would be "read" count times
+        // without consuming anything: with a count of 2⁶⁴ − 1 that never ends.
+        let check_last = |elements: &[Element]| match elements.last() {
+            Some(e) if e.properties.is_empty() && e.count > 0 => Err(Error::scene(
+                path,
+                Some(e.line),
+                format!(
+                    "element '{}' declares {} items but no properties",
+                    e.name, e.count
+                ),
+            )),
+            _ => Ok(()),
+        };
         match words.as_slice() {
             ["format", f, _version] => {
                 format = Some(match *f {
@@ -299,6 +408,7 @@ fn parse_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<Header<'a>> {
             }
             ["comment", ..] | ["obj_info", ..] | [] => {}
             ["element", name, count] => {
+                check_last(&elements)?;
                 let Ok(count) = count.parse() else {
                     return err(format!("element count '{count}' is not a number"));
                 };
@@ -306,12 +416,16 @@ fn parse_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<Header<'a>> {
                     name: name.to_string(),
                     count,
                     properties: Vec::new(),
+                    line: line_no,
                 });
             }
             ["property", "list", count_ty, ty, name] => {
                 let (Some(c), Some(t)) = (Scalar::parse(count_ty), Scalar::parse(ty)) else {
                     return err(format!("unknown property type in '{line}'"));
                 };
+                if matches!(c, Scalar::F32 | Scalar::F64) {
+                    return err(format!("a list count must be an integer type, in '{line}'"));
+                }
                 let Some(e) = elements.last_mut() else {
                     return err("property before any element".into());
                 };
@@ -326,60 +440,85 @@ fn parse_header<'a>(path: &Path, bytes: &'a [u8]) -> Result<Header<'a>> {
                 };
                 e.properties.push(Property::Scalar(name.to_string(), t));
             }
-            ["end_header"] => break,
+            ["end_header"] => {
+                check_last(&elements)?;
+                break;
+            }
             _ => return err(format!("unrecognised PLY header line '{line}'")),
         }
     }
     let Some(format) = format else {
         return Err(Error::scene(path, None, "PLY header has no format line"));
     };
-    Ok((format, elements, &bytes[pos..], line_no))
+    Ok(Header {
+        format,
+        elements,
+        lines: line_no,
+        bytes: consumed,
+    })
+}
+
+/// A read error: a corrupt gzip stream is the file's fault, anything else the system's.
+fn read_error(path: &Path, e: std::io::Error) -> Error {
+    match e.kind() {
+        std::io::ErrorKind::InvalidInput | std::io::ErrorKind::InvalidData => {
+            Error::scene(path, None, format!("gzip: {e}"))
+        }
+        _ => Error::io(path, e),
+    }
 }
 
 trait ValueReader {
-    fn start_item(&mut self) {}
+    /// Start the next item; an ASCII item is one line of at most `max_line` bytes.
+    fn start_item(&mut self, _max_line: usize) -> Result<()> {
+        Ok(())
+    }
     fn value(&mut self, ty: Scalar) -> Result<f64>;
     fn error(&self, message: String) -> Error;
 }
 
-struct AsciiReader<'a> {
+struct AsciiReader<'a, R> {
     path: &'a Path,
-    lines: std::iter::Enumerate<std::str::Lines<'a>>,
-    words: std::str::SplitAsciiWhitespace<'a>,
+    r: &'a mut R,
+    line: String,
+    pos: usize,
     line_no: usize,
-    first_line: usize,
 }
 
-impl<'a> AsciiReader<'a> {
-    fn new(path: &'a Path, body: &'a [u8], header_lines: usize) -> Result<Self> {
-        let text = std::str::from_utf8(body)
-            .map_err(|_| Error::scene(path, None, "ASCII PLY body is not text"))?;
-        Ok(Self {
-            path,
-            lines: text.lines().enumerate(),
-            words: "".split_ascii_whitespace(),
-            line_no: header_lines,
-            first_line: header_lines,
-        })
-    }
-}
-
-impl ValueReader for AsciiReader<'_> {
-    fn start_item(&mut self) {
+impl<R: BufRead> ValueReader for AsciiReader<'_, R> {
+    fn start_item(&mut self, max_line: usize) -> Result<()> {
         // Each element item is on its own line in ASCII PLY.
-        if let Some((i, line)) = self.lines.next() {
-            self.line_no = self.first_line + i + 1;
-            self.words = line.split_ascii_whitespace();
-        } else {
-            self.words = "".split_ascii_whitespace();
-            self.line_no += 1;
+        self.line_no += 1;
+        self.pos = 0;
+        let mut bytes = std::mem::take(&mut self.line).into_bytes();
+        bytes.clear();
+        let limit = max_line as u64 + 2;
+        let n = self
+            .r
+            .by_ref()
+            .take(limit)
+            .read_until(b'\n', &mut bytes)
+            .map_err(|e| read_error(self.path, e))?;
+        if n as u64 == limit && bytes.last() != Some(&b'\n') {
+            return Err(self.error(format!(
+                "line is longer than its values allow ({max_line} bytes)"
+            )));
         }
+        self.line = String::from_utf8(bytes).map_err(|_| self.error("line is not text".into()))?;
+        Ok(())
     }
 
     fn value(&mut self, ty: Scalar) -> Result<f64> {
-        let Some(w) = self.words.next() else {
+        let rest = &self.line[self.pos..];
+        let start = rest.len() - rest.trim_start().len();
+        let word_len = rest[start..]
+            .find(|c: char| c.is_ascii_whitespace())
+            .unwrap_or(rest.len() - start);
+        let w = &rest[start..start + word_len];
+        self.pos += start + word_len;
+        if w.is_empty() {
             return Err(self.error("line ends early (too few values)".into()));
-        };
+        }
         let v: f64 = w
             .parse()
             .map_err(|_| self.error(format!("'{w}' is not a number")))?;
@@ -394,22 +533,25 @@ impl ValueReader for AsciiReader<'_> {
     }
 }
 
-struct BinaryReader<'a> {
+struct BinaryReader<'a, R> {
     path: &'a Path,
-    bytes: &'a [u8],
-    pos: usize,
+    r: &'a mut R,
+    pos: u64,
     big_endian: bool,
 }
 
-impl ValueReader for BinaryReader<'_> {
+impl<R: BufRead> ValueReader for BinaryReader<'_, R> {
     fn value(&mut self, ty: Scalar) -> Result<f64> {
         let n = ty.size();
-        let Some(b) = self.bytes.get(self.pos..self.pos + n) else {
-            return Err(self.error("file ends early".into()));
-        };
-        self.pos += n;
         let mut a = [0u8; 8];
-        a[..n].copy_from_slice(b);
+        if let Err(e) = self.r.read_exact(&mut a[..n]) {
+            return Err(if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                self.error("file ends early".into())
+            } else {
+                read_error(self.path, e)
+            });
+        }
+        self.pos += n as u64;
         if self.big_endian {
             a[..n].reverse();
         }
@@ -438,13 +580,17 @@ impl ValueReader for BinaryReader<'_> {
 mod tests {
     use super::*;
 
+    fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<PlyMesh> {
+        parse(path, bytes, Some(bytes.len() as u64), u64::MAX)
+    }
+
     const ASCII: &str = "ply\nformat ascii 1.0\ncomment x\nelement vertex 4\nproperty float x\n\
         property float y\nproperty float z\nproperty uchar red\nelement face 1\n\
         property list uchar int vertex_indices\nend_header\n0 0 0 1\n1 0 0 2\n1 1 0 3\n0 1 0 4\n4 0 1 2 3\n";
 
     #[test]
     fn ascii_quad_is_fanned() {
-        let m = parse(Path::new("q.ply"), ASCII.as_bytes()).unwrap();
+        let m = parse_bytes(Path::new("q.ply"), ASCII.as_bytes()).unwrap();
         assert_eq!(m.positions.len(), 4);
         assert_eq!(m.positions[2], Vec3::new(1.0, 1.0, 0.0));
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
@@ -462,11 +608,11 @@ mod tests {
         for i in [0u32, 1, 2] {
             b.extend(i.to_le_bytes());
         }
-        let m = parse(Path::new("b.ply"), &b).unwrap();
+        let m = parse_bytes(Path::new("b.ply"), &b).unwrap();
         assert_eq!(m.positions[1], Vec3::new(2.0, 0.0, 0.5));
         assert_eq!(m.triangles, vec![[0, 1, 2]]);
         // Truncate: clear error, no panic.
-        let e = parse(Path::new("b.ply"), &b[..b.len() - 2])
+        let e = parse_bytes(Path::new("b.ply"), &b[..b.len() - 2])
             .unwrap_err()
             .to_string();
         assert!(e.contains("ends early"), "{e}");
@@ -475,32 +621,73 @@ mod tests {
     #[test]
     fn ascii_errors_name_the_line() {
         let bad = ASCII.replace("1 1 0 3", "1 zz 0 3");
-        let e = parse(Path::new("q.ply"), bad.as_bytes())
+        let e = parse_bytes(Path::new("q.ply"), bad.as_bytes())
             .unwrap_err()
             .to_string();
         assert!(e.contains("q.ply:14") && e.contains("zz"), "{e}");
         let bad = ASCII.replace("4 0 1 2 3", "4 0 1 2 9");
-        let e = parse(Path::new("q.ply"), bad.as_bytes())
+        let e = parse_bytes(Path::new("q.ply"), bad.as_bytes())
             .unwrap_err()
             .to_string();
         assert!(e.contains("q.ply:16") && e.contains("vertex 9"), "{e}");
         let bad = ASCII.replace("0 1 0 4", "0 nan 0 4");
-        let e = parse(Path::new("q.ply"), bad.as_bytes())
+        let e = parse_bytes(Path::new("q.ply"), bad.as_bytes())
             .unwrap_err()
             .to_string();
         assert!(e.contains("q.ply:15") && e.contains("non-finite"), "{e}");
-        let e = parse(Path::new("q.ply"), b"plx\n").unwrap_err().to_string();
+        let e = parse_bytes(Path::new("q.ply"), b"plx\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a PLY"), "{e}");
         // Absurd counts are refused before anything is allocated for them.
         for count in ["4000000000", "18446744073709551615"] {
             let bad = ASCII.replace("element vertex 4", &format!("element vertex {count}"));
-            let e = parse(Path::new("q.ply"), bad.as_bytes())
+            let e = parse_bytes(Path::new("q.ply"), bad.as_bytes())
                 .unwrap_err()
                 .to_string();
             assert!(e.contains("more than the file holds"), "{e}");
         }
         let bin = b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\nproperty float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n\0\0\0\0";
-        let e = parse(Path::new("b.ply"), bin).unwrap_err().to_string();
+        let e = parse_bytes(Path::new("b.ply"), bin)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("more than the file holds"), "{e}");
+    }
+
+    #[test]
+    fn the_body_is_read_only_as_far_as_the_header_declares() {
+        // A stream that never ends (a gzip bomb, in the limit): parsing stops after the
+        // declared items, having read them and at most a buffer more.
+        struct Endless {
+            prefix: Vec<u8>,
+            served: usize,
+        }
+        impl Read for Endless {
+            fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+                for b in buf.iter_mut() {
+                    *b = self.prefix.get(self.served).copied().unwrap_or(0);
+                    self.served += 1;
+                }
+                Ok(buf.len())
+            }
+        }
+        for text in [ASCII.as_bytes().to_vec(), {
+            let mut b = ASCII.replace("ascii", "binary_little_endian").into_bytes();
+            b.truncate(b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11);
+            b.extend((0..4 * 3).flat_map(|i| (i as f32).to_le_bytes()));
+            b.extend([0u8; 4]); // the uchar colours
+            b.push(3);
+            b.extend([0i32, 1, 2].iter().flat_map(|i| i.to_le_bytes()));
+            b
+        }] {
+            let mut endless = Endless {
+                prefix: text.clone(),
+                served: 0,
+            };
+            let reader = std::io::BufReader::with_capacity(4096, &mut endless);
+            let m = parse(Path::new("bomb.ply"), reader, None, 1 << 30);
+            assert!(m.is_ok(), "{:?}", m.err().map(|e| e.to_string()));
+            assert!(endless.served <= text.len() + 4096, "{}", endless.served);
+        }
     }
 }
