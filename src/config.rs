@@ -1,6 +1,6 @@
 //! Render settings, with their defaults, and their checks.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -176,6 +176,9 @@ pub struct RenderSettings {
     pub cuts: CutParams,
     /// Parameters of matrix sampling-and-recovery.
     pub recovery: RecoveryParams,
+    /// Most bytes the render may need by [`crate::memory::Estimate`] (default:
+    /// [`crate::memory::default_limit`], 75 % of physical memory).
+    pub max_memory: u64,
 }
 
 impl Default for RenderSettings {
@@ -186,6 +189,7 @@ impl Default for RenderSettings {
             progress: false,
             cuts: CutParams::default(),
             recovery: RecoveryParams::default(),
+            max_memory: crate::memory::default_limit(),
         }
     }
 }
@@ -290,6 +294,62 @@ pub struct RenderConfig {
     pub exposure: f32,
     /// The slice debug PNG to write, if any (sampling-recovery).
     pub debug_slices: Option<PathBuf>,
+}
+
+/// The largest exposure magnitude, in stops: f32's exponent range (2⁻¹²⁶ … 2¹²⁸), beyond
+/// which every pixel is either black or saturated.
+pub const MAX_EXPOSURE: f32 = 128.0;
+
+impl RenderConfig {
+    /// The cut-size heatmap beside the shadow-ray heatmap `heatmap`: `<stem>-cut.png`.
+    pub fn cut_heatmap(heatmap: &Path) -> PathBuf {
+        let stem = heatmap.file_stem().unwrap_or_default().to_string_lossy();
+        heatmap.with_file_name(format!("{stem}-cut.png"))
+    }
+
+    /// Every file the render may write, each with the flag that names it. The cut-size
+    /// heatmap is listed whatever the method, so that no other output may take its name.
+    pub fn outputs(&self) -> Vec<(&'static str, &Path)> {
+        let mut out = vec![("--out", self.out.as_path())];
+        if let Some(p) = &self.png {
+            out.push(("--png", p));
+        }
+        if let Some(p) = &self.stats {
+            out.push(("--stats", p));
+        }
+        if let Some(p) = &self.heatmap {
+            out.push(("--heatmap", p));
+        }
+        if let Some(p) = &self.debug_slices {
+            out.push(("--debug-slices", p));
+        }
+        out
+    }
+
+    /// Check the settings and every output path, before any work.
+    pub fn check(&self) -> Result<()> {
+        self.settings.check()?;
+        check_threads(self.threads)?;
+        if !(self.exposure.is_finite() && self.exposure.abs() <= MAX_EXPOSURE) {
+            return Err(Error::Param(format!(
+                "--exposure must be a finite number of stops in [-{MAX_EXPOSURE}, {MAX_EXPOSURE}], got {}",
+                self.exposure
+            )));
+        }
+        if self.debug_slices.is_some() && self.settings.method != MethodKind::SamplingRecovery {
+            return Err(Error::Param(format!(
+                "--debug-slices shows sampling-recovery's slices, but the method is {}: add \
+                 --method sampling-recovery or drop --debug-slices",
+                self.settings.method
+            )));
+        }
+        let cut = self.heatmap.as_deref().map(Self::cut_heatmap);
+        let mut outputs = self.outputs();
+        if let Some(c) = &cut {
+            outputs.push(("the cut-size heatmap (beside --heatmap)", c));
+        }
+        crate::output::prepare(&outputs)
+    }
 }
 
 /// Check a thread count.

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context as _, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 use manylights::accel::{self, Backend, crosscheck};
@@ -12,7 +12,7 @@ use manylights::config::{
 };
 use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
-use manylights::{render, scene};
+use manylights::{memory, output, render, scene};
 
 /// Many-lights rendering with virtual point lights.
 #[derive(Parser)]
@@ -207,28 +207,43 @@ struct SceneArgs {
     /// Seed of every random stream [default: the scene file's `seed`, else 0].
     #[arg(long)]
     seed: Option<u64>,
-    /// Gather points per pixel, stratified; 1 samples the pixel centre.
-    #[arg(long, default_value_t = 1)]
+    // Help texts that state a memory cost come from the memory model.
+    #[arg(long, default_value_t = 1, help = memory::spp_help())]
     spp: u32,
-    /// Image size as WIDTHxHEIGHT [default: the scene file's camera.resolution].
-    #[arg(long, value_parser = parse_resolution)]
+    #[arg(long, value_parser = parse_resolution, help = memory::resolution_help())]
     resolution: Option<(u32, u32)>,
-    /// Number of VPLs [default: the scene file's vpl.count, else 10000].
-    #[arg(long)]
+    #[arg(long, help = memory::vpls_help())]
     vpls: Option<usize>,
     /// Light-path vertices including the light; 1 = direct light only [default: the scene
     /// file's vpl.max_depth, else 4].
     #[arg(long)]
     max_depth: Option<u32>,
+    #[arg(long, value_parser = memory::parse_size, help = max_memory_help())]
+    max_memory: Option<u64>,
     /// Hide progress bars.
     #[arg(long, short)]
     quiet: bool,
 }
 
+fn max_memory_help() -> String {
+    format!(
+        "Most memory a render may need, such as 16G or 512M: the scene's size and the render's \
+         estimate (gather points, per-pixel buffers, VPLs, light tree, the method's buffers, the \
+         tracer) are checked against it before anything is allocated [default: {}, here {}]",
+        memory::DEFAULT_LIMIT_HELP,
+        memory::format_size(memory::default_limit())
+    )
+}
+
 impl SceneArgs {
+    /// The memory limit.
+    fn max_memory(&self) -> u64 {
+        self.max_memory.unwrap_or_else(memory::default_limit)
+    }
+
     /// Load the scene, apply the overrides and print its warnings.
     fn load(&self) -> Result<scene::Scene> {
-        let mut scene = scene::load(&self.scene)?;
+        let mut scene = scene::load_limited(&self.scene, self.max_memory())?;
         self.overrides().apply(&mut scene)?;
         for w in &scene.warnings {
             eprintln!("warning: {w}");
@@ -258,7 +273,7 @@ struct RenderArgs {
     /// The methods' parameters.
     #[command(flatten)]
     params: MethodArgs,
-    /// Sampling-recovery: also write a PNG colouring each pixel by its slice, failed
+    /// Sampling-recovery only: also write a PNG colouring each pixel by its slice, failed
     /// (repaired) slices in red.
     #[arg(long)]
     debug_slices: Option<PathBuf>,
@@ -284,7 +299,7 @@ struct RenderArgs {
     /// Do not write heatmaps.
     #[arg(long, conflicts_with = "heatmap")]
     no_heatmap: bool,
-    /// PNG exposure in stops (the EXR is always linear and unscaled).
+    /// PNG exposure in stops, finite and within ±128 (the EXR is always linear and unscaled).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     exposure: f32,
 }
@@ -324,9 +339,6 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-{}.exr", args.method)));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let png = if args.no_png {
         None
     } else {
@@ -343,6 +355,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
             progress: !args.scene.quiet,
             cuts: args.params.cuts(),
             recovery: args.params.recovery(),
+            max_memory: args.scene.max_memory(),
         },
         overrides: args.scene.overrides(),
         out: out.clone(),
@@ -393,6 +406,9 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
     if !cfg!(feature = "embree") {
         bail!("crosscheck compares Embree with the BVH, but this build has no Embree");
     }
+    if let Some(path) = &args.json {
+        output::prepare(&[("--json", path)])?;
+    }
     let pool = config::thread_pool(args.scene.threads)?;
     pool.install(|| {
         let scene = args.scene.load()?;
@@ -428,8 +444,14 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
 }
 
 fn compare(args: CompareArgs) -> Result<ExitCode> {
-    let image = manylights::output::read_exr(&args.image)?;
-    let reference = manylights::output::read_exr(&args.reference)?;
+    if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
+        bail!("--tolerance must be finite and ≥ 0, got {}", args.tolerance);
+    }
+    if let Some(path) = &args.error_map {
+        output::prepare(&[("--error-map", path)])?;
+    }
+    let image = output::read_exr(&args.image)?;
+    let reference = output::read_exr(&args.reference)?;
     if (image.width, image.height) != (reference.width, reference.height) {
         bail!(
             "{} is {}x{} but {} is {}x{}",
@@ -441,10 +463,38 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
             reference.height
         );
     }
-    if args.tolerance.is_nan() || args.tolerance < 0.0 {
-        bail!("--tolerance must be ≥ 0");
+    // A non-finite pixel makes every metric NaN: say where it is instead.
+    for (path, img) in [(&args.image, &image), (&args.reference, &reference)] {
+        let bad: Vec<usize> = (0..img.pixels.len())
+            .filter(|&i| !img.pixels[i].is_finite())
+            .collect();
+        if let Some(&i) = bad.first() {
+            let w = img.width.max(1) as usize;
+            bail!(
+                "{}: {} pixel(s) are not finite (the first at x = {}, y = {}: {:?}), so the metrics \
+                 would be NaN",
+                path.display(),
+                bad.len(),
+                i % w,
+                i / w,
+                img.pixels[i].to_array()
+            );
+        }
     }
     let e = manylights::report::ImageError::between(&image, &reference, args.tolerance);
+    let metrics = [
+        e.rmse,
+        e.relative_mse,
+        e.mean_relative_error,
+        e.within_tolerance,
+    ];
+    if metrics.iter().any(|m| !m.is_finite()) {
+        bail!(
+            "the metrics of {} against {} are not finite ({metrics:?}): the values overflow",
+            args.image.display(),
+            args.reference.display()
+        );
+    }
     println!("rmse {:.6e}", e.rmse);
     println!("relative mse {:.6e}", e.relative_mse);
     println!("mean relative error {:.6}", e.mean_relative_error);
@@ -458,7 +508,7 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
         // Heatmap counts in units of 1 % of the tolerance, full scale at twice the tolerance.
         let unit = args.tolerance.max(1e-12) / 100.0;
         let counts: Vec<u64> = errors.iter().map(|&e| (e / unit).min(1e9) as u64).collect();
-        manylights::output::write_heatmap(path, image.width, image.height, &counts, Some(200))?;
+        output::write_heatmap(path, image.width, image.height, &counts, Some(200))?;
         println!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
@@ -468,6 +518,7 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
     if args.methods.is_empty() {
         bail!("--methods needs at least one method");
     }
+    output::prepare(&[("--json", &args.json)])?;
     let pool = config::thread_pool(args.scene.threads)?;
     pool.install(|| {
         let scene = args.scene.load()?;
@@ -478,6 +529,7 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
             progress: !args.scene.quiet,
             cuts: args.params.cuts(),
             recovery: args.params.recovery(),
+            max_memory: args.scene.max_memory(),
         };
         let result =
             manylights::bench::run_methods(&scene, tracer.as_ref(), &args.methods, &settings)?;
@@ -494,6 +546,7 @@ fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
     for &t in &args.threads {
         config::check_threads(Some(t))?;
     }
+    output::prepare(&[("--json", &args.json)])?;
     let mut scene = scene::load(&args.scene)?;
     SceneOverrides {
         resolution: args.resolution,
@@ -521,13 +574,9 @@ fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Write `value` as pretty JSON to `path`, creating its folder.
+/// Write `value` as pretty JSON to `path` (atomically, see [`output::write_json`]).
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    std::fs::write(path, serde_json::to_string_pretty(value)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))?;
+    output::write_json(path, value)?;
     println!("wrote {}", path.display());
     Ok(())
 }

@@ -1,11 +1,138 @@
-//! Image files: linear EXR (exr crate) and tonemapped sRGB PNG.
+//! Output files: linear EXR (exr crate), tonemapped sRGB PNG, JSON; written so that none is
+//! ever lost or left half-written, and checked before any work starts.
+//!
+//! - [`write_atomic`] is the one way files are written: to a temporary file in the same folder,
+//!   flushed and synced, then renamed over the target. A crash or SIGKILL mid-write leaves the
+//!   previous file intact (and at worst a stray `.<name>.tmp-…` file beside it).
+//! - [`prepare`] checks a command's outputs before it starts: no two the same file, each
+//!   folder existing (or created) and writable, no output an existing directory.
 
 use std::fs::File;
-use std::io::BufWriter;
-use std::path::Path;
+use std::io::{BufWriter, Write};
+use std::path::{Component, Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::error::{Error, Result};
 use crate::film::Image;
+
+/// The folder of `path` (`.` for a bare file name).
+fn folder(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// A new temporary file beside `path`, opened for writing; returns it and its path.
+fn temporary_beside(path: &Path) -> std::io::Result<(File, PathBuf)> {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "output".into());
+    loop {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let tmp = folder(path).join(format!(".{name}.tmp-{}-{n}", std::process::id()));
+        match File::options().write(true).create_new(true).open(&tmp) {
+            Ok(f) => return Ok((f, tmp)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// Write the file `path` with `write`, atomically: `write` fills a temporary file in the same
+/// folder, which is flushed, synced and renamed over `path` only if `write` succeeded. On any
+/// error the temporary file is removed and `path` is left as it was.
+pub fn write_atomic<T>(
+    path: &Path,
+    write: impl FnOnce(&mut BufWriter<File>) -> Result<T>,
+) -> Result<T> {
+    if path.file_name().is_none() {
+        return Err(Error::Output {
+            path: path.to_path_buf(),
+            message: "is not a file name".into(),
+        });
+    }
+    let (file, tmp) = temporary_beside(path).map_err(|e| Error::io(folder(path), e))?;
+    let result = (|| {
+        let mut w = BufWriter::new(file);
+        let value = write(&mut w)?;
+        let file = w
+            .into_inner()
+            .map_err(|e| Error::io(path, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        Ok(value)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Write `value` as pretty JSON (and a final newline) to `path`, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(|e| Error::Output {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        w.write_all(b"\n").map_err(|e| Error::io(path, e))
+    })
+}
+
+/// `path` made absolute and without `.`/`..`, its folder resolved through symbolic links when
+/// it exists: two paths name the same file when these agree.
+fn identity(path: &Path) -> PathBuf {
+    let absolute = std::env::current_dir()
+        .map(|d| d.join(path))
+        .unwrap_or_else(|_| path.to_path_buf());
+    let mut clean = PathBuf::new();
+    for c in absolute.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                clean.pop();
+            }
+            c => clean.push(c),
+        }
+    }
+    match (clean.parent().map(std::fs::canonicalize), clean.file_name()) {
+        (Some(Ok(dir)), Some(name)) => dir.join(name),
+        _ => clean,
+    }
+}
+
+/// Check a command's outputs, each named by its flag, before any work: an error when two are
+/// the same file, when one is an existing directory, or when a folder cannot be created or
+/// written to. Creates missing folders.
+pub fn prepare(outputs: &[(&str, &Path)]) -> Result<()> {
+    let identities: Vec<PathBuf> = outputs.iter().map(|(_, p)| identity(p)).collect();
+    for (i, (flag, path)) in outputs.iter().enumerate() {
+        if let Some(j) = identities[..i].iter().position(|id| *id == identities[i]) {
+            return Err(Error::Param(format!(
+                "{} and {flag} are the same file, {}: each output needs its own path",
+                outputs[j].0,
+                path.display()
+            )));
+        }
+    }
+    for (flag, path) in outputs {
+        if path.file_name().is_none() || path.is_dir() {
+            return Err(Error::Param(format!(
+                "{flag} {}: is a directory, not a file",
+                path.display()
+            )));
+        }
+        let dir = folder(path);
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        // Writable: create (and remove) a file where the output's temporary file will be.
+        let (_, probe) = temporary_beside(path).map_err(|e| Error::io(dir, e))?;
+        let _ = std::fs::remove_file(probe);
+    }
+    Ok(())
+}
 
 /// Write a linear RGB EXR: 32-bit float, lossless ZIP, scan lines in increasing order (so the
 /// same image always gives the same bytes, however the compression threads finish).
@@ -24,13 +151,15 @@ pub fn write_exr(path: &Path, image: &Image) -> Result<()> {
         Encoding::SMALL_LOSSLESS,
         channels,
     );
-    ExrImage::from_layer(layer)
-        .write()
-        .to_file(path)
-        .map_err(|e| Error::Output {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })
+    write_atomic(path, |w| {
+        ExrImage::from_layer(layer)
+            .write()
+            .to_buffered(w)
+            .map_err(|e| Error::Output {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
+    })
 }
 
 /// Read a linear RGB EXR written by [`write_exr`] (or any RGB EXR).
@@ -79,18 +208,19 @@ pub fn write_png(path: &Path, image: &Image, exposure: f32) -> Result<()> {
 
 /// Write 8-bit RGB pixels as PNG.
 pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    let file = File::create(path).map_err(|e| Error::io(path, e))?;
-    let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-    let out_err = |e: png::EncodingError| Error::Output {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let mut writer = encoder.write_header().map_err(out_err)?;
-    writer.write_image_data(rgb).map_err(out_err)?;
-    writer.finish().map_err(out_err)
+    write_atomic(path, |w| {
+        let mut encoder = png::Encoder::new(w, width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        let out_err = |e: png::EncodingError| Error::Output {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let mut writer = encoder.write_header().map_err(out_err)?;
+        writer.write_image_data(rgb).map_err(out_err)?;
+        writer.finish().map_err(out_err)
+    })
 }
 
 /// A heatmap PNG of per-pixel counts (black → blue → green → yellow → red), scaled to `max`

@@ -2,13 +2,14 @@
 
 use std::time::Instant;
 
-use crate::accel::{self, Tracer};
+use crate::accel::{self, Backend, Tracer};
 use crate::config::{RenderConfig, RenderSettings, thread_pool};
 use crate::error::Result;
 use crate::film::Image;
 use crate::gather;
 use crate::light_tree::LightTree;
-use crate::methods::Context;
+use crate::memory::Estimate;
+use crate::methods::{Context, MethodKind};
 use crate::output;
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
@@ -41,17 +42,17 @@ pub fn render_scene(
     tracer: &dyn Tracer,
     settings: &RenderSettings,
 ) -> Result<Rendered> {
-    settings.check()?;
-    let samples = scene.camera.width as u64 * scene.camera.height as u64 * settings.spp as u64;
-    if samples > MAX_SAMPLES {
-        return Err(crate::error::Error::Param(format!(
-            "{}x{} pixels × {} spp = {samples} gather points, more than the {MAX_SAMPLES} supported",
-            scene.camera.width, scene.camera.height, settings.spp
-        )));
-    }
+    check_before_work(scene, Some(tracer.backend()), settings)?;
     let progress = Progress::new(settings.progress);
     let mut phases = Vec::new();
     let mut warnings = scene.warnings.clone();
+    if settings.method == MethodKind::MdLightcuts && settings.spp == 1 {
+        warnings.push(
+            "md-lightcuts at 1 spp: each pixel's gather tree is a single point, so the method \
+             is Lightcuts with extra work; use --spp 4 or more (or --method lightcuts)"
+                .into(),
+        );
+    }
     let (w, h) = (scene.camera.width, scene.camera.height);
 
     let t = Instant::now();
@@ -118,6 +119,9 @@ pub fn render_scene(
             "{nonfinite} pixel(s) were not finite and are written black (first at x = {x}, y = {y})"
         ));
     }
+    if !gather.points.is_empty() && image.pixels.iter().all(|p| *p == glam::Vec3::ZERO) {
+        warnings.push(scene.black_image_warning());
+    }
     let per_pixel = Image::per_pixel_sum(w, h, &gather, &out.shadow_rays);
     let cut_per_pixel =
         (!out.cut_size.is_empty()).then(|| Image::per_pixel_sum(w, h, &gather, &out.cut_size));
@@ -176,13 +180,37 @@ pub fn render_scene(
     })
 }
 
+/// The checks of a render that need no work: the settings, the number of gather points, the
+/// scene's dynamic range ([`Scene::check_radiance`]) and the memory estimate (with the tracer
+/// of `backend`, when given).
+pub fn check_before_work(
+    scene: &Scene,
+    backend: Option<Backend>,
+    settings: &RenderSettings,
+) -> Result<()> {
+    settings.check()?;
+    let samples = scene.camera.width as u64 * scene.camera.height as u64 * settings.spp as u64;
+    if samples > MAX_SAMPLES {
+        return Err(crate::error::Error::Param(format!(
+            "{}x{} pixels × {} spp = {samples} gather points, more than the {MAX_SAMPLES} supported",
+            scene.camera.width, scene.camera.height, settings.spp
+        )));
+    }
+    scene.check_radiance()?;
+    Estimate::of(scene, settings, backend, rayon::current_num_threads()).check(settings.max_memory)
+}
+
 /// Load the scene, render it with the configured back end and threads, and write the outputs.
+/// Every setting and output path is checked first, and the memory estimate before the tracer
+/// is built.
 pub fn run(config: &RenderConfig) -> Result<Rendered> {
+    config.check()?;
     let pool = thread_pool(config.threads)?;
     pool.install(|| {
         let t = Instant::now();
-        let mut scene = scene::load(&config.scene)?;
+        let mut scene = scene::load_limited(&config.scene, config.settings.max_memory)?;
         config.overrides.apply(&mut scene)?;
+        check_before_work(&scene, Some(config.backend), &config.settings)?;
         let load = Phase {
             name: "load".into(),
             seconds: t.elapsed().as_secs_f64(),
@@ -207,14 +235,8 @@ pub fn run(config: &RenderConfig) -> Result<Rendered> {
             let (w, h) = (rendered.image.width, rendered.image.height);
             output::write_heatmap(path, w, h, &rendered.shadow_rays_per_pixel, None)?;
             if let Some(cuts) = &rendered.cut_size_per_pixel {
-                let stem = path.file_stem().unwrap_or_default().to_string_lossy();
-                output::write_heatmap(
-                    &path.with_file_name(format!("{stem}-cut.png")),
-                    w,
-                    h,
-                    cuts,
-                    None,
-                )?;
+                let cut = RenderConfig::cut_heatmap(path);
+                output::write_heatmap(&cut, w, h, cuts, None)?;
             }
         }
         if let (Some(path), Some((labels, flagged))) = (&config.debug_slices, &rendered.groups) {
@@ -222,8 +244,7 @@ pub fn run(config: &RenderConfig) -> Result<Rendered> {
             output::write_png_rgb8(path, w, h, &output::group_colours(labels, flagged))?;
         }
         if let Some(path) = &config.stats {
-            let json = serde_json::to_string_pretty(&rendered.stats).expect("stats serialise");
-            std::fs::write(path, json + "\n").map_err(|e| crate::error::Error::io(path, e))?;
+            output::write_json(path, &rendered.stats)?;
         }
         Ok(rendered)
     })
