@@ -27,9 +27,11 @@
 //! refused when that exceeds [`MAX_RADIANCE`], f32's largest value with a margin of 2¹⁶ for
 //! what this bound does not follow term by term (a pixel's several samples, the methods'
 //! estimates, which may exceed the exact sum by their error bound). The bound is loose (it
-//! puts every VPL at d_min from every gather point), but on the shipped scenes it stays below
-//! 1e10, twenty-three orders of magnitude from the limit, and it is scale-invariant for area
-//! lights (power ∝ scale², G ∝ scale⁻²).
+//! puts every VPL at d_min from every gather point), so a scene within some five orders of
+//! magnitude of overflowing is refused too (a point light of 1e30 W/sr over a unit quad), which
+//! no physical scene comes near: on the shipped scenes the bound stays below 1e10, twenty-three
+//! orders of magnitude from the limit, and it is scale-invariant for area lights (power ∝
+//! scale², G ∝ scale⁻²).
 
 use std::f64::consts::PI;
 
