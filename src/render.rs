@@ -43,6 +43,10 @@ pub fn render_scene(
     settings: &RenderSettings,
 ) -> Result<Rendered> {
     check_before_work(scene, Some(tracer.backend()), settings)?;
+    // d_min (probed with a few camera rays) decides whether the scene's numbers can give a
+    // finite image: check that before the work.
+    let shading = Shading::new(scene, tracer);
+    scene.check_radiance(shading.clamp_distance())?;
     let progress = Progress::new(settings.progress);
     let mut phases = Vec::new();
     let mut warnings = scene.warnings.clone();
@@ -77,7 +81,6 @@ pub fn render_scene(
         seconds: t.elapsed().as_secs_f64(),
     });
 
-    let shading = Shading::new(scene, tracer);
     warnings.extend(shading.warning());
     let method = settings.method.instance(settings);
     let tree = if method.needs_tree() {
@@ -182,9 +185,10 @@ pub fn render_scene(
     })
 }
 
-/// The checks of a render that need no work: the settings, the number of gather points, the
-/// scene's dynamic range ([`Scene::check_radiance`]) and the memory estimate (with the tracer
-/// of `backend`, when given).
+/// The checks of a render that need neither work nor a tracer: the settings, the number of
+/// gather points and the memory estimate (with the tracer of `backend`, when given).
+/// [`render_scene`] also checks the scene's dynamic range ([`Scene::check_radiance`]), which
+/// needs the clamping distance, and so the tracer.
 pub fn check_before_work(
     scene: &Scene,
     backend: Option<Backend>,
@@ -198,7 +202,6 @@ pub fn check_before_work(
             scene.camera.width, scene.camera.height, settings.spp
         )));
     }
-    scene.check_radiance()?;
     Estimate::of(scene, settings, backend, rayon::current_num_threads()).check(settings.max_memory)
 }
 

@@ -17,8 +17,11 @@
 //!   number of paths, so all path VPLs together sum to at most `C Φ S / π`. The exact point
 //!   lights add at most `C Φ / π`; the exact directional lights their irradiance `Σ E`.
 //! - Shading. `U_ij = I_j f_r G`, with `f_r ≤ M = max (Kd / π + Ks (Ns + 2) / 2π)` and
-//!   `G ≤ 1 / d_min²` (d_min the clamping distance, or the ray offset when it is 0; the closest
-//!   a shadow ray can reach) for oriented and omni VPLs, `G ≤ 1` for directional ones.
+//!   `G ≤ 1 / d_min²` (d_min the clamping distance of [`crate::shading::Shading`]) for oriented
+//!   and omni VPLs, `G ≤ 1` for directional ones. A scene file may set `clamp_distance = 0`,
+//!   asking for the unclamped `1 / d²`, which no bound covers: the bound then puts d_min at
+//!   1e-3 of the scene's half diagonal ([`UNCLAMPED_FRACTION`]), covering every VPL at least
+//!   that far from the gather points.
 //!
 //! So a gather point receives at most `L = M (C Φ (S + 1) / (π d_min²) + Σ E)` (and a pixel
 //! adds the emitted radiance it sees, at most the largest `Ke`). Every partial product
@@ -40,6 +43,10 @@ use crate::error::{Error, Result};
 
 /// The largest bound [`Scene::radiance_bound`] may give: `f32::MAX / 2¹⁶` ≈ 5.2e33.
 pub const MAX_RADIANCE: f64 = f32::MAX as f64 / 65536.0;
+
+/// The d_min the bound assumes, in units of the scene's half diagonal, when the clamping
+/// distance is 0.
+pub const UNCLAMPED_FRACTION: f64 = 1e-3;
 
 /// Luminance in f64, with the weights of [`crate::shading::luminance`].
 fn lum(c: glam::Vec3) -> f64 {
@@ -75,9 +82,9 @@ impl Scene {
         }
     }
 
-    /// An upper bound on every value the render sums, before rendering (see the module
-    /// documentation for the derivation).
-    pub fn radiance_bound(&self) -> RadianceBound {
+    /// An upper bound on every value the render sums, before rendering, with clamping
+    /// distance `d_min` (see the module documentation for the derivation).
+    pub fn radiance_bound(&self, d_min: f32) -> RadianceBound {
         let mut power = 0.0f64;
         let mut ratio = 0.0f64;
         let mut brightest = (0.0f64, String::from("no light"));
@@ -148,11 +155,11 @@ impl Scene {
         } else {
             depth as f64
         };
-        let d_min = match self.clamp_distance() {
-            d if d > 0.0 => d as f64,
-            _ => self.ray_epsilon() as f64,
+        let d_min = match d_min as f64 {
+            d if d > 0.0 => d,
+            _ => UNCLAMPED_FRACTION * self.half_diagonal() as f64,
         };
-        let geometry = 1.0 / (d_min * d_min);
+        let geometry: f64 = 1.0 / (d_min * d_min);
         let intensities = ratio * power * (path_gain + 1.0) / PI + directional;
         // A pixel adds the emitted radiance it sees.
         let peak = intensities * brdf.max(1.0) * geometry.max(1.0) + emitted;
@@ -167,9 +174,10 @@ impl Scene {
         }
     }
 
-    /// An error when [`Scene::radiance_bound`] exceeds [`MAX_RADIANCE`], naming what makes it.
-    pub fn check_radiance(&self) -> Result<()> {
-        let b = self.radiance_bound();
+    /// An error when [`Scene::radiance_bound`] with clamping distance `d_min` exceeds
+    /// [`MAX_RADIANCE`], naming what makes it.
+    pub fn check_radiance(&self, d_min: f32) -> Result<()> {
+        let b = self.radiance_bound(d_min);
         if b.peak <= MAX_RADIANCE {
             return Ok(());
         }
