@@ -13,7 +13,8 @@
 //! 8. [`film`], [`output`], [`stats`]: pixels, EXR/PNG files and the stats JSON;
 //!    [`report`]: error metrics against a reference.
 //!
-//! [`render::run`] strings these together; [`bench`] times the tracers on a render's rays.
+//! [`render::run`] strings these together, after [`memory`] has estimated what the render
+//! needs; [`bench`] times the tracers on a render's rays.
 //! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`],
 //! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
@@ -38,5 +39,6 @@ pub mod film;
 pub mod output;
 pub mod stats;
 pub mod report;
+pub mod memory;
 pub mod render;
 pub mod bench;
