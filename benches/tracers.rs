@@ -9,9 +9,9 @@ use std::time::Duration;
 
 use criterion::{Criterion, Throughput};
 use manylights::accel::{self, Backend};
-use manylights::bench::{RayKind, RaySets};
 use manylights::config::SceneOverrides;
 use manylights::scene;
+use manylights::verify::ray_sets::{RayKind, RaySets};
 
 fn main() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/dragon/dragons.toml");
@@ -46,7 +46,7 @@ fn main() {
         group.throughput(Throughput::Elements(rays.len() as u64));
         for tracer in &tracers {
             group.bench_function(tracer.backend().name(), |b| {
-                b.iter(|| manylights::bench::trace(tracer.as_ref(), kind, rays))
+                b.iter(|| manylights::verify::ray_sets::trace(tracer.as_ref(), kind, rays))
             });
         }
         group.finish();

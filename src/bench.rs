@@ -1,146 +1,17 @@
-//! Tracer throughput: the rays a render traces, timed on each back end and thread count.
+//! Speed: tracer throughput on the rays a render traces, per back end and thread count, and the
+//! methods side by side on one scene.
 //!
-//! Three ray sets from a real render of the scene: **primary** rays (camera, coherent), **bounce**
-//! rays (one cosine-distributed ray from every gather point, incoherent closest hit) and
-//! **shadow** rays (each gather point to a few random VPLs it sees unshadowed, occlusion). Each
-//! set is traced `repeats` times per configuration and the best time counts, since this machine
-//! is shared: compare ratios measured in one run, not absolute numbers across runs.
+//! The tracers are timed on the three ray sets of [`crate::verify::ray_sets`]. Each set is
+//! traced `repeats` times per configuration and the best time counts, since this machine is
+//! shared: compare ratios measured in one run, not absolute numbers across runs.
 
 use std::time::Instant;
 
-use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::accel::{Backend, Hit, Ray, Tracer};
-use crate::camera::Camera;
-use crate::gather::{self, GatherPoints};
-use crate::offset::spawn_ray;
-use crate::rng::{Domain, Rng};
+use crate::accel::{Backend, Hit, Tracer};
 use crate::scene::Scene;
-use crate::shading::{Shading, shadow_ray, unshadowed};
-use crate::vpl;
-use crate::warp::sample_cosine;
-
-/// The kinds of rays benchmarked.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RayKind {
-    /// Camera rays, closest hit.
-    Primary,
-    /// Cosine bounces from gather points, closest hit.
-    Bounce,
-    /// Gather point to VPL, occlusion.
-    Shadow,
-}
-
-impl RayKind {
-    /// Every kind.
-    pub const ALL: [RayKind; 3] = [RayKind::Primary, RayKind::Bounce, RayKind::Shadow];
-
-    /// Name for tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            RayKind::Primary => "primary",
-            RayKind::Bounce => "bounce",
-            RayKind::Shadow => "shadow",
-        }
-    }
-}
-
-/// The three ray sets of a scene.
-pub struct RaySets {
-    /// Camera rays.
-    pub primary: Vec<Ray>,
-    /// Bounce rays.
-    pub bounce: Vec<Ray>,
-    /// Shadow rays.
-    pub shadow: Vec<Ray>,
-}
-
-impl RaySets {
-    /// The set of `kind`.
-    pub fn get(&self, kind: RayKind) -> &[Ray] {
-        match kind {
-            RayKind::Primary => &self.primary,
-            RayKind::Bounce => &self.bounce,
-            RayKind::Shadow => &self.shadow,
-        }
-    }
-
-    /// Build the sets from a render of `scene` traced with `tracer`: camera rays with enough
-    /// samples per pixel for about 400k rays, four bounce rays from every gather point, and
-    /// `shadow_per_point` shadow rays from every gather point, to VPLs drawn at random among
-    /// those it sees unshadowed.
-    pub fn new(scene: &Scene, tracer: &dyn Tracer, shadow_per_point: usize) -> Self {
-        let camera = Camera::new(&scene.camera);
-        let spp = 400_000usize.div_ceil(camera.pixel_count()).clamp(1, 1024) as u32;
-        let primary: Vec<Ray> = gather::primary_rays(&camera, spp, scene.seed)
-            .into_iter()
-            .map(|(_, r)| r)
-            .collect();
-        let points: GatherPoints = gather::generate(scene, tracer, 1, scene.seed);
-        let bounce: Vec<Ray> = points
-            .points
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(i, gp)| {
-                let mut rng = Rng::new(scene.seed, Domain::Row, i as u64);
-                (0..4)
-                    .map(|_| {
-                        let dir = sample_cosine(gp.normal, rng.next_f32(), rng.next_f32());
-                        spawn_ray(gp.position, gp.normal, dir, gp.offset)
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .collect();
-        let vpls = vpl::generate(scene, tracer, &scene.vpl, scene.seed).vpls;
-        let shading = Shading::new(scene, tracer);
-        let shadow: Vec<Ray> = points
-            .points
-            .par_iter()
-            .enumerate()
-            .flat_map_iter(|(i, gp)| {
-                let mut rng = Rng::new(scene.seed, Domain::Method, i as u64);
-                let m = &scene.materials[gp.material as usize];
-                let mut rays = Vec::with_capacity(shadow_per_point);
-                for _ in 0..shadow_per_point * 8 {
-                    if rays.len() == shadow_per_point {
-                        break;
-                    }
-                    let v = &vpls[rng.below(vpls.len() as u32) as usize];
-                    if unshadowed(gp, m, v, shading.d_min2).max_element() > 0.0 {
-                        rays.push(shadow_ray(gp, v));
-                    }
-                }
-                rays
-            })
-            .collect();
-        Self {
-            primary,
-            bounce,
-            shadow,
-        }
-    }
-}
-
-/// Trace `rays` of `kind` once on the current rayon pool in batches of 256; returns the number
-/// of hits (or occluded rays), so that the work cannot be optimised away.
-pub fn trace(tracer: &dyn Tracer, kind: RayKind, rays: &[Ray]) -> usize {
-    rays.par_chunks(256)
-        .map(|chunk| match kind {
-            RayKind::Shadow => {
-                let mut o = [false; 256];
-                tracer.occluded(chunk, &mut o[..chunk.len()]);
-                o[..chunk.len()].iter().filter(|&&b| b).count()
-            }
-            _ => {
-                let mut h = [Hit::MISS; 256];
-                tracer.intersect(chunk, &mut h[..chunk.len()]);
-                h[..chunk.len()].iter().filter(|h| h.is_hit()).count()
-            }
-        })
-        .sum()
-}
+use crate::verify::ray_sets::{RayKind, RaySets, trace};
 
 /// Best rays/s of `repeats` runs of `f` over `rays` rays.
 pub fn best_rate(rays: usize, repeats: usize, mut f: impl FnMut() -> usize) -> (f64, usize) {

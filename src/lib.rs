@@ -14,7 +14,7 @@
 //!    [`report`]: error metrics against a reference.
 //!
 //! [`render::run`] strings these together, after [`memory`] has estimated what the render
-//! needs; [`bench`] times the tracers on a render's rays.
+//! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them.
 //! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`],
 //! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
@@ -41,4 +41,5 @@ pub mod stats;
 pub mod report;
 pub mod memory;
 pub mod render;
+pub mod verify;
 pub mod bench;

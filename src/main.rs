@@ -6,12 +6,13 @@ use std::process::ExitCode;
 use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 
-use manylights::accel::{self, Backend, crosscheck};
+use manylights::accel::{self, Backend};
 use manylights::config::{
     self, CutParams, RecoveryParams, RenderConfig, RenderSettings, SceneOverrides,
 };
 use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
+use manylights::verify::crosscheck;
 use manylights::{memory, output, render, scene};
 
 /// Many-lights rendering with virtual point lights.

@@ -21,7 +21,7 @@ use crate::accel::Ray;
 
 /// The ray offset in units of rounding (2⁻²⁴) of a triangle's largest coordinate magnitude:
 /// 256, about ten times the error bound of an f32 ray–triangle test at those coordinates
-/// (see [`crate::accel::crosscheck`]).
+/// (see [`crate::verify::crosscheck`]).
 pub const OFFSET_ULPS: f32 = 256.0;
 
 /// Unit roundoff of f32.

@@ -181,6 +181,25 @@ pub fn shadow_ray(gp: &GatherPoint, vpl: &Vpl) -> Ray {
     Ray::new(origin, d / len, 0.0, (len - short).max(0.0))
 }
 
+/// Entry (i, j) of the lighting matrix if it needs a shadow ray, that is if `U_ij` > 0 in any
+/// channel: `U_ij` and the ray. The one definition of "a shadow ray to a VPL with U > 0" that
+/// brute force, the cross-check and the tracer benchmark use.
+#[inline]
+pub fn entry(gp: &GatherPoint, m: &Material, vpl: &Vpl, d_min2: f32) -> Option<(Vec3, Ray)> {
+    let u = unshadowed(gp, m, vpl, d_min2);
+    (u.max_element() > 0.0).then(|| (u, shadow_ray(gp, vpl)))
+}
+
+/// Every entry of gather point `gp`'s row that needs a shadow ray ([`entry`]), in VPL order.
+pub fn row<'a>(
+    gp: &'a GatherPoint,
+    m: &'a Material,
+    vpls: &'a [Vpl],
+    d_min2: f32,
+) -> impl Iterator<Item = (Vec3, Ray)> + 'a {
+    vpls.iter().filter_map(move |v| entry(gp, m, v, d_min2))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -10,9 +10,10 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use manylights::accel::{Backend, crosscheck};
+use manylights::accel::Backend;
 use manylights::config::SceneOverrides;
 use manylights::scene;
+use manylights::verify::crosscheck;
 
 fn scene_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir).unwrap() {

@@ -14,10 +14,9 @@
 //! Rays are built by the one offset policy in [`crate::offset`], so neither back end offsets.
 //!
 //! The back end is chosen at run time ([`Backend`]), so that one binary can trace the same rays
-//! on both and compare them ([`crosscheck`]).
+//! on both and compare them ([`crate::verify::crosscheck`]).
 
 pub mod bvh;
-pub mod crosscheck;
 #[cfg(feature = "embree")]
 pub mod embree;
 

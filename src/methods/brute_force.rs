@@ -15,12 +15,12 @@ use rayon::prelude::*;
 use super::{Context, Method, MethodOutput};
 use crate::accel::Ray;
 use crate::error::Result;
-use crate::shading::{shadow_ray, unshadowed};
+use crate::shading;
 
 /// The brute-force gather.
 pub struct BruteForce;
 
-/// VPLs per shadow-ray batch.
+/// Shadow rays per batch.
 const BATCH: usize = 256;
 
 /// Per-thread scratch buffers.
@@ -69,18 +69,13 @@ fn row(ctx: &Context, gp: &crate::gather::GatherPoint, s: &mut Scratch) -> (Vec3
     let m = &ctx.scene.materials[gp.material as usize];
     let mut sum = DVec3::ZERO;
     let mut traced = 0u32;
-    for vpls in ctx.vpls.chunks(BATCH) {
+    let mut entries = shading::row(gp, m, ctx.vpls, ctx.shading.d_min2).peekable();
+    while entries.peek().is_some() {
         s.rays.clear();
         s.values.clear();
-        for v in vpls {
-            let u = unshadowed(gp, m, v, ctx.shading.d_min2);
-            if u.max_element() > 0.0 {
-                s.rays.push(shadow_ray(gp, v));
-                s.values.push(u);
-            }
-        }
-        if s.rays.is_empty() {
-            continue;
+        for (u, ray) in entries.by_ref().take(BATCH) {
+            s.rays.push(ray);
+            s.values.push(u);
         }
         s.occluded.clear();
         s.occluded.resize(s.rays.len(), false);

@@ -42,11 +42,11 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Hit, Ray, Tracer};
+use crate::accel::{Hit, Ray, Tracer};
 use crate::camera::Camera;
 use crate::gather;
 use crate::scene::Scene;
-use crate::shading::{Shading, shadow_ray, unshadowed};
+use crate::shading::{self, Shading};
 use crate::vpl;
 
 /// The error bound of an f32 ray–triangle test, in units of u · (M + t) (module docs).
@@ -209,7 +209,7 @@ struct Recorder<'a> {
 }
 
 impl Tracer for Recorder<'_> {
-    fn backend(&self) -> super::Backend {
+    fn backend(&self) -> crate::accel::Backend {
         self.inner.backend()
     }
     fn intersect(&self, rays: &[Ray], hits: &mut [Hit]) {
@@ -526,11 +526,8 @@ pub fn run(scene: &Scene, first: &dyn Tracer, second: &dyn Tracer, options: &Opt
         .par_iter()
         .map(|gp| {
             let m = &scene.materials[gp.material as usize];
-            let rays: Vec<Ray> = vpls
-                .vpls
-                .iter()
-                .filter(|v| unshadowed(gp, m, v, shading.d_min2).max_element() > 0.0)
-                .map(|v| shadow_ray(gp, v))
+            let rays: Vec<Ray> = shading::row(gp, m, &vpls.vpls, shading.d_min2)
+                .map(|(_, ray)| ray)
                 .collect();
             compare_occlusion(scene, first, second, &rays)
         })
