@@ -3,7 +3,8 @@
 //! layouts depend on the configuration macros of the build that was installed).
 //!
 //! Embree is looked for, in order, in
-//! 1. `$EMBREE_DIR` (`$EMBREE_DIR/include/embree{4,3}/rtcore.h`, libraries in `$EMBREE_DIR/lib`),
+//! 1. `$EMBREE_DIR` (`$EMBREE_DIR/include/embree{4,3}/rtcore.h`, libraries in `$EMBREE_DIR/lib`,
+//!    `lib64` or Debian's `lib/<arch>-linux-gnu`),
 //! 2. pkg-config `embree4`, then `embree3`,
 //! 3. `/usr/include/embree{4,3}` and `/usr/local/include/embree{4,3}` (Debian ships no `.pc`).
 //!
@@ -98,11 +99,17 @@ mod embree {
                 )
             });
         // A missing lib/ is no error: `cargo check` against headers alone needs no library.
-        let lib_dirs = ["lib", "lib64"]
-            .iter()
-            .map(|l| dir.join(l))
-            .filter(|l| l.is_dir())
-            .collect();
+        // lib/<arch>-linux-gnu is Debian's multiarch layout (say, a .deb unpacked by dpkg-deb).
+        let arch = env::var("CARGO_CFG_TARGET_ARCH").unwrap_or_default();
+        let lib_dirs = [
+            "lib".to_owned(),
+            "lib64".to_owned(),
+            format!("lib/{arch}-linux-gnu"),
+        ]
+        .iter()
+        .map(|l| dir.join(l))
+        .filter(|l| l.is_dir())
+        .collect();
         Some(Install {
             major,
             include_dir,
