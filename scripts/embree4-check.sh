@@ -5,7 +5,8 @@
 #    (glibc, libstdc++, TBB, ...) from the trixie suite of the machine's own Debian mirror, with a
 #    private apt configuration under a temporary folder (the machine's apt state is not touched),
 #    and unpacks them with dpkg-deb into target/embree4/trixie;
-# 2. builds in target/embree4 with EMBREE_DIR pointing there and runs the whole
+# 2. builds in target/embree4 (first seeded with a copy of the main build, so that only manylights
+#    itself is compiled again) with EMBREE_DIR pointing there and runs the whole
 #    `cargo test --release`, every test binary under trixie's own ld-linux-x86-64.so.2 and
 #    libraries (the runner), and the `manylights` binary the tests spawn patched with patchelf to
 #    the same interpreter and RPATH;
@@ -116,6 +117,13 @@ done
 export EMBREE_DIR=$root/usr
 export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$ld_so --library-path $lib"
 bin=$target_dir/release/manylights
+# Only manylights itself depends on the Embree found: on a first run, start from a copy (not
+# hard links: patchelf below edits in place) of the main build's dependencies instead of
+# building them again. cargo's fingerprints hold paths relative to the target directory.
+if [ ! -d "$target_dir/release" ] && [ -d "$target/release" ]; then
+  mkdir -p "$target_dir"
+  cp -a "$target/release" "$target_dir/release"
+fi
 cargo test --release --target-dir "$target_dir" --no-run
 # The tests spawn this binary directly (env!("CARGO_BIN_EXE_manylights")), not through the
 # runner. DT_RPATH (not RUNPATH) so that libembree4's own dependencies are trixie's too. patchelf
