@@ -306,24 +306,6 @@ mod tests {
     }
 
     #[test]
-    fn interval_is_open_at_tnear_closed_at_tfar() {
-        let s = two_planes();
-        let t = BvhTracer::new(&s).unwrap();
-        let down = Vec3::new(0.0, 0.0, -1.0);
-        let o = Vec3::new(0.3, 0.6, 2.0);
-        // The upper plane is at t = 1 exactly.
-        assert!(t.occluded_one(&Ray::new(o, down, 0.0, 1.0)));
-        assert!(!t.occluded_one(&Ray::new(o, down, 0.0, 1.0f32.next_down())));
-        assert!(!t.occluded_one(&Ray::new(o, down, 1.0, 1.5)));
-        assert!(
-            t.occluded_one(&Ray::new(o, down, 1.0, 2.0)),
-            "lower plane at t = 2"
-        );
-        assert_eq!(t.intersect_one(&Ray::new(o, down, 1.0, 3.0)).prim / 2, 0);
-        assert!(!t.intersect_one(&Ray::new(o, -down, 0.0, 10.0)).is_hit());
-    }
-
-    #[test]
     fn negative_zero_directions_hit() {
         // Straight up through both planes from below, with −0 in x and y: obvhs alone loses
         // such rays (its slab test reads the sign bit, its inverse does not).

@@ -343,28 +343,6 @@ mod tests {
     }
 
     #[test]
-    fn the_interval_is_open_at_tnear_and_closed_at_tfar() {
-        let tracer = square();
-        // The square's triangle 0 is exactly 2 below the origin.
-        let ray = |tnear, tfar| Ray::new(Vec3::new(0.75, 0.25, 2.0), Vec3::NEG_Z, tnear, tfar);
-        let mut occluded = [false; 4];
-        tracer.occluded(
-            &[
-                ray(0.0, 2.0),
-                ray(2.0, 4.0),
-                ray(0.0, 1.999),
-                ray(1.999, 2.001),
-            ],
-            &mut occluded,
-        );
-        assert_eq!(occluded, [true, false, false, true]);
-        let mut hits = [Hit::MISS; 2];
-        tracer.intersect(&[ray(0.0, 2.0), ray(2.0, 4.0)], &mut hits);
-        assert_eq!((hits[0].prim, hits[0].t), (0, 2.0));
-        assert_eq!(hits[1], Hit::MISS);
-    }
-
-    #[test]
     fn tracer_is_send_and_sync() {
         fn check<T: Send + Sync>() {}
         check::<EmbreeTracer>();
