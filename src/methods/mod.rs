@@ -9,6 +9,7 @@ pub mod brute_force;
 pub mod lightcuts;
 pub mod md_lightcuts;
 pub mod sampling_recovery;
+pub mod slicing;
 
 use std::fmt;
 use std::str::FromStr;

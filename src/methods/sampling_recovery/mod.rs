@@ -7,9 +7,10 @@
 //! are predicted from traced neighbours, and the matrix is recovered as a low-rank part plus a
 //! sparse correction of the wrong predictions; pixels are shaded from the recovered matrix.
 //!
-//! Steps, one file each, as the paper splits them: [`slicing`] (§2.1), [`cut`] (§2.2, the
-//! supplement's Eqs. 1–2), [`matrix`] (§2.3, unshadowed values), [`sampling`] (§2.4),
-//! [`prediction`] (§2.5), [`rank`] (§2.6), [`separation`] (§2.7, supplement §2) with
+//! Steps, one file each, as the paper splits them: [`slicing`] (§2.1, `methods/slicing.rs`,
+//! shared with LightSlice), [`cut`] (§2.2, the supplement's Eqs. 1–2), [`matrix`] (§2.3,
+//! unshadowed values), [`sampling`] (§2.4), [`prediction`] (§2.5), [`rank`] (§2.6),
+//! [`separation`] (§2.7, supplement §2) with
 //! [`recovery`] (which slices are separated, and whether the recovery or the prediction shades
 //! them), [`shade`] (§2.8). [`SamplingRecovery::slice`] is the list of the steps.
 //!
@@ -46,7 +47,6 @@ pub mod recovery;
 pub mod sampling;
 pub mod separation;
 pub mod shade;
-pub mod slicing;
 
 use std::time::Instant;
 
@@ -55,7 +55,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use self::matrix::{Entry, Reduced};
-use super::{Context, Method, MethodOutput};
+use super::{Context, Method, MethodOutput, slicing};
 use crate::config::RecoveryParams;
 use crate::error::Result;
 use crate::rng::{Domain, Rng};

@@ -1,6 +1,9 @@
-//! Step 1, slicing the rows: a 6-D kd-tree over (position, s · normal) with s the mean extent
-//! of the gather points' bounding box / 8, split at the centre of the longest dimension, into
-//! leaves of at most `slice_size` gather points, each kept in kd-tree order (methods.md §2.1).
+//! Slicing the rows: a 6-D kd-tree over (position, s · normal) with s the mean extent of the
+//! gather points' bounding box / 8, split at the centre of the longest dimension, into leaves
+//! of at most `slice_size` gather points, each kept in kd-tree order.
+//!
+//! Shared by sampling-recovery (step 1, methods.md §2.1), which fixes the slice size, and
+//! LightSlice (methods.md A.2 step 2), which asks for a number of slices ([`slices_at_most`]).
 
 use glam::Vec3;
 
@@ -55,6 +58,44 @@ pub fn slices(keys: &[RowKey], slice_size: usize) -> Vec<Vec<u32>> {
     let mut out = Vec::new();
     split(keys, &mut idx, slice_size.max(1), &mut out);
     out
+}
+
+/// The slices of the smallest size that gives at most `count` of them (at least one slice):
+/// as many slices as the kd-tree can make without exceeding `count`.
+///
+/// The kd-tree's splits do not depend on the slice size (a node is split at the centre of its
+/// own points' box), so the slices of size `n` are the largest nodes of one fixed tree with at
+/// most `n` points, and their number never grows with `n`: a bisection on `n` finds the size.
+pub fn slices_at_most(keys: &[RowKey], count: usize) -> Vec<Vec<u32>> {
+    let count = count.max(1);
+    // Every slice holds at most `n` points, so `count` slices need n ≥ len / count.
+    let mut lo = keys.len().div_ceil(count).max(1);
+    let mut best = slices(keys, lo);
+    if best.len() <= count {
+        return best;
+    }
+    // Find a size that is small enough, doubling, then bisect between it and the last that was
+    // not: invariant `slices(lo)` has more than `count` slices, `best` = `slices(hi)` at most.
+    let mut hi = lo;
+    loop {
+        hi = (hi * 2).min(keys.len().max(1));
+        best = slices(keys, hi);
+        if best.len() <= count {
+            break;
+        }
+        lo = hi;
+    }
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        let s = slices(keys, mid);
+        if s.len() <= count {
+            hi = mid;
+            best = s;
+        } else {
+            lo = mid;
+        }
+    }
+    best
 }
 
 fn split(keys: &[RowKey], idx: &mut [u32], slice_size: usize, out: &mut Vec<Vec<u32>>) {
@@ -126,5 +167,30 @@ mod tests {
         let s = slices(&same, 300);
         assert!(s.iter().all(|x| x.len() <= 300));
         assert_eq!(s.iter().map(Vec::len).sum::<usize>(), 1000);
+    }
+
+    #[test]
+    fn slices_at_most_a_count_are_as_many_as_the_tree_allows() {
+        let keys: Vec<RowKey> = (0..4000)
+            .map(|i| {
+                let f = i as f32;
+                RowKey {
+                    p: Vec3::new((f * 0.71).sin() * 3.0, (f * 0.13).cos(), (i % 11) as f32),
+                    sn: Vec3::new(if i % 3 == 0 { 1.0 } else { 0.0 }, 0.0, 0.0),
+                }
+            })
+            .collect();
+        for count in [1, 7, 100, 300, 3999, 4000, 10_000] {
+            let s = slices_at_most(&keys, count);
+            assert!(!s.is_empty() && s.len() <= count, "{count}: {}", s.len());
+            assert_eq!(s.iter().map(Vec::len).sum::<usize>(), keys.len());
+            // One point less per slice would give more than `count` slices.
+            let size = s.iter().map(Vec::len).max().unwrap();
+            if size > 1 {
+                assert!(slices(&keys, size - 1).len() > count, "{count}");
+            }
+            assert_eq!(s, slices(&keys, size), "the slices of that size");
+        }
+        assert!(slices_at_most(&[], 5).is_empty());
     }
 }
