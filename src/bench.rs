@@ -393,8 +393,10 @@ pub struct MethodRow {
     pub method: String,
     /// Wall-clock seconds of the method's own phases (gather points and VPLs excluded).
     pub seconds: f64,
-    /// Shadow rays per pixel (mean).
+    /// Shadow rays per pixel (mean), including the rays that built reduced matrices.
     pub shadow_rays_per_pixel: f64,
+    /// Of those, the rays that built reduced matrices (LightSlice, MRCS), per pixel.
+    pub matrix_rays_per_pixel: f64,
     /// Cut size per pixel (mean), for cut methods.
     pub cut_size_per_pixel: Option<f64>,
     /// Error against the reference (the brute-force row), if there is one.
@@ -499,6 +501,8 @@ pub fn run_methods(
                     .map(|p| p.seconds)
                     .sum(),
                 shadow_rays_per_pixel: r.stats.shadow_rays_per_pixel.mean,
+                matrix_rays_per_pixel: r.stats.rays.matrix as f64
+                    / (r.stats.width as f64 * r.stats.height as f64).max(1.0),
                 cut_size_per_pixel: r.stats.cut_size_per_pixel.map(|c| c.mean),
                 error: reference
                     .as_ref()

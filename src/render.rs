@@ -159,6 +159,7 @@ pub fn render_scene(
             primary: gather.primary_rays,
             vpl_path: vpls.rays,
             shadow,
+            matrix: out.matrix_rays,
         },
         shadow_rays_per_pixel: Summary::of(&per_pixel_f),
         cut_size_per_pixel: cut_per_pixel

@@ -51,6 +51,9 @@ pub struct RayCounts {
     pub vpl_path: u64,
     /// Shadow rays of the gather.
     pub shadow: u64,
+    /// Of `shadow`, the rays that built reduced matrices (LightSlice's seed rows, MRCS's rows);
+    /// 0 for the other methods.
+    pub matrix: u64,
 }
 
 /// Rays per second, per category (rays of the category / seconds of its phase).

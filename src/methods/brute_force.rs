@@ -55,6 +55,7 @@ impl Method for BruteForce {
         Ok(MethodOutput {
             radiance,
             shadow_rays,
+            matrix_rays: 0,
             cut_size: Vec::new(),
             point_labels: Vec::new(),
             flagged_labels: Vec::new(),

@@ -334,6 +334,7 @@ impl Method for MdLightcuts {
         let mut out = MethodOutput {
             radiance: vec![Vec3::ZERO; points.len()],
             shadow_rays: vec![0; points.len()],
+            matrix_rays: 0,
             cut_size: vec![0; points.len()],
             point_labels: Vec::new(),
             flagged_labels: Vec::new(),

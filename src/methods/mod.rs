@@ -62,6 +62,9 @@ pub struct MethodOutput {
     /// Shadow rays traced for each gather point, including any rays spent on shared work
     /// (attributed to the gather points that work served).
     pub shadow_rays: Vec<u32>,
+    /// Of the rays in `shadow_rays`, those that built reduced matrices (LightSlice's seed rows,
+    /// MRCS's rows); 0 for methods without.
+    pub matrix_rays: u64,
     /// For cut methods, the number of (gather, light) pairs in each gather point's cut (a
     /// pixel-wide cut is counted on the pixel's first gather point); empty otherwise.
     pub cut_size: Vec<u32>,
