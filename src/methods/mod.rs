@@ -6,6 +6,7 @@
 //! methods differ only in the entries they trace and how they estimate the rest.
 
 pub mod brute_force;
+pub mod column_clustering;
 pub mod lightcuts;
 pub mod md_lightcuts;
 pub mod sampling_recovery;
