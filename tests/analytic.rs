@@ -7,22 +7,7 @@ mod common;
 use std::f64::consts::PI;
 
 use glam::{DVec3, Vec3};
-use manylights::camera::Camera;
 use manylights::config::RenderSettings;
-use manylights::scene::Scene;
-
-/// Where the centre ray of pixel (x, y) meets the plane z = 0 (`None` off the plane, or when
-/// the ray first meets a square of half-size `lamp` at height 0.5, which hides the plane).
-fn plane_point(scene: &Scene, x: u32, y: u32, lamp: f64) -> Option<DVec3> {
-    let ray = Camera::new(&scene.camera).ray(x, y, 0.5, 0.5);
-    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
-    let at_lamp = o + d * ((0.5 - o.z) / d.z);
-    if at_lamp.x.abs() <= lamp && at_lamp.y.abs() <= lamp {
-        return None;
-    }
-    let p = o + d * (-o.z / d.z);
-    (p.x.abs() < 1.2 && p.y.abs() < 1.2).then_some(p)
-}
 
 #[test]
 fn point_light_over_plane_matches_closed_form() {
@@ -33,7 +18,7 @@ fn point_light_over_plane_matches_closed_form() {
         let (mut worst, mut checked) = (0.0f64, 0);
         for y in 0..scene.camera.height {
             for x in 0..scene.camera.width {
-                let Some(p) = plane_point(&scene, x, y, 0.0) else {
+                let Some(p) = common::plane_point(&scene, x, y, 0.0) else {
                     continue;
                 };
                 // L = k_d/π · I · cos θ / d² with cos θ = h/d, h = 1.
@@ -55,38 +40,12 @@ fn point_light_over_plane_matches_closed_form() {
     }
 }
 
-/// Howell's form factor C-11 times π: irradiance per unit radiance at a point under the corner
-/// of a parallel `a × b` rectangle at height `h` (signed extents give signed results).
-fn corner(a: f64, b: f64, h: f64) -> f64 {
-    let (x, y) = (a / h, b / h);
-    let (sx, sy) = ((1.0 + x * x).sqrt(), (1.0 + y * y).sqrt());
-    0.5 * (x / sx * (y / sx).atan() + y / sy * (x / sy).atan())
-}
-
 #[test]
 fn area_light_over_plane_matches_closed_form() {
     let scene = common::load("analytic/area-light.toml");
-    let (lo, hi, h, radiance, kd) = (-0.25, 0.25, 0.5, 4.0, 0.5);
     let tracer = common::tracer(manylights::accel::Backend::default_available(), &scene);
     let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
-    let (mut sum_err, mut worst, mut n) = (0.0f64, 0.0f64, 0);
-    for y in 0..scene.camera.height {
-        for x in 0..scene.camera.width {
-            // Leave out pixels near the lamp's silhouette, where the pixel centre decides.
-            let Some(p) = plane_point(&scene, x, y, hi + 0.02) else {
-                continue;
-            };
-            let f = |ex: f64, ey: f64| corner(ex - p.x, ey - p.y, h);
-            let irradiance = radiance * (f(hi, hi) - f(lo, hi) - f(hi, lo) + f(lo, lo));
-            let expected = kd / PI * irradiance;
-            let got = r.image.get(x, y).x as f64;
-            let e = (got - expected).abs() / expected;
-            sum_err += e;
-            worst = worst.max(e);
-            n += 1;
-        }
-    }
-    let mean = sum_err / n as f64;
+    let (mean, worst, n) = common::area_light_errors(&scene, &r.image);
     eprintln!("area light: {n} pixels, mean relative error {mean:.4}, worst {worst:.4}");
     // 40,000 VPLs (about 28,600 on the lamp, the rest bounces that cannot reach the plane):
     // Monte Carlo noise of a few tenths of a percent per pixel.
