@@ -163,6 +163,51 @@ impl RecoveryParams {
     }
 }
 
+/// Parameters of Matrix Row-Column Sampling (Hašan et al. 2007; methods.md A.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MrcsParams {
+    /// Rows (gather points, stratified over the image) traced fully (`--rows`, default 300).
+    pub rows: usize,
+    /// Clusters of VPLs, each shaded through one representative (`--clusters`, default 600).
+    pub clusters: usize,
+    /// Share of the clusters drawn as centres by the sampling-based clustering, before the
+    /// top-down splitting makes the rest (default 0.5, the paper's c/2).
+    pub sampled_share: f32,
+}
+
+impl Default for MrcsParams {
+    fn default() -> Self {
+        Self {
+            rows: 300,
+            clusters: 600,
+            sampled_share: 0.5,
+        }
+    }
+}
+
+impl MrcsParams {
+    /// Check ranges.
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Param(m));
+        if self.rows == 0 || self.rows > 10_000 {
+            return bad(format!("--rows must be in 1..=10000, got {}", self.rows));
+        }
+        if self.clusters == 0 || self.clusters > 1_000_000 {
+            return bad(format!(
+                "--clusters must be in 1..=1000000, got {}",
+                self.clusters
+            ));
+        }
+        if !(self.sampled_share > 0.0 && self.sampled_share <= 1.0) {
+            return bad(format!(
+                "MRCS's sampled share must be in (0, 1], got {}",
+                self.sampled_share
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Settings of a render that do not come from the scene file.
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
@@ -176,6 +221,8 @@ pub struct RenderSettings {
     pub cuts: CutParams,
     /// Parameters of matrix sampling-and-recovery.
     pub recovery: RecoveryParams,
+    /// Parameters of Matrix Row-Column Sampling.
+    pub mrcs: MrcsParams,
 }
 
 impl Default for RenderSettings {
@@ -186,6 +233,7 @@ impl Default for RenderSettings {
             progress: false,
             cuts: CutParams::default(),
             recovery: RecoveryParams::default(),
+            mrcs: MrcsParams::default(),
         }
     }
 }
@@ -207,6 +255,7 @@ impl RenderSettings {
             )));
         }
         self.recovery.check()?;
+        self.mrcs.check()?;
         if c.max_cut == 0 || c.max_cut > 1_000_000 {
             return Err(Error::Param(format!(
                 "--max-cut must be in 1..=1000000, got {}",

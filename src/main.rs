@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use manylights::accel::{self, Backend, crosscheck};
 use manylights::config::{
-    self, CutParams, RecoveryParams, RenderConfig, RenderSettings, SceneOverrides,
+    self, CutParams, MrcsParams, RecoveryParams, RenderConfig, RenderSettings, SceneOverrides,
 };
 use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
@@ -137,6 +137,13 @@ struct MethodArgs {
     /// Sampling-recovery: skip the separation and shade the predicted matrix (for ablations).
     #[arg(long, help_heading = "Sampling-recovery")]
     no_separation: bool,
+    /// MRCS: rows (gather points stratified over the image) traced fully.
+    #[arg(long, default_value_t = MrcsParams::default().rows, help_heading = "MRCS")]
+    rows: usize,
+    /// MRCS: clusters of VPLs (half by sampling, half by splitting), each shaded through one
+    /// representative.
+    #[arg(long, default_value_t = MrcsParams::default().clusters, help_heading = "MRCS")]
+    clusters: usize,
 }
 
 impl MethodArgs {
@@ -166,6 +173,28 @@ impl MethodArgs {
             separation: !self.no_separation,
             ..RecoveryParams::default()
         }
+    }
+
+    fn mrcs(&self) -> MrcsParams {
+        MrcsParams {
+            rows: self.rows,
+            clusters: self.clusters,
+            ..MrcsParams::default()
+        }
+    }
+
+    /// The settings of a render with `method` and these parameters, checked.
+    fn settings(&self, method: MethodKind, scene: &SceneArgs) -> Result<RenderSettings> {
+        let settings = RenderSettings {
+            method,
+            spp: scene.spp,
+            progress: !scene.quiet,
+            cuts: self.cuts(),
+            recovery: self.recovery(),
+            mrcs: self.mrcs(),
+        };
+        settings.check()?;
+        Ok(settings)
     }
 }
 
@@ -252,7 +281,8 @@ struct RenderArgs {
     scene: SceneArgs,
     /// Gathering method: brute (every VPL with a shadow ray; the ground truth), lightcuts
     /// (Walter et al. 2005), md-lightcuts (Multidimensional Lightcuts, Walter et al. 2006; use
-    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015).
+    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), mrcs (Matrix Row-Column
+    /// Sampling, Hašan et al. 2007).
     #[arg(long, default_value = "brute")]
     method: MethodKind,
     /// The methods' parameters.
@@ -315,6 +345,8 @@ fn with_extension(path: &Path, ext: &str) -> PathBuf {
 }
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
+    // A bad parameter is an error before anything is loaded or written.
+    let settings = args.params.settings(args.method, &args.scene)?;
     let stem = args
         .scene
         .scene
@@ -337,13 +369,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         scene: args.scene.scene.clone(),
         backend: args.backend,
         threads: args.scene.threads,
-        settings: RenderSettings {
-            method: args.method,
-            spp: args.scene.spp,
-            progress: !args.scene.quiet,
-            cuts: args.params.cuts(),
-            recovery: args.params.recovery(),
-        },
+        settings,
         overrides: args.scene.overrides(),
         out: out.clone(),
         png: png.clone(),
@@ -469,17 +495,11 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
     if args.methods.is_empty() {
         bail!("--methods needs at least one method");
     }
+    let settings = args.params.settings(args.methods[0], &args.scene)?;
     let pool = config::thread_pool(args.scene.threads)?;
     pool.install(|| {
         let scene = args.scene.load()?;
         let tracer = accel::build(args.backend, &scene)?;
-        let settings = RenderSettings {
-            method: args.methods[0],
-            spp: args.scene.spp,
-            progress: !args.scene.quiet,
-            cuts: args.params.cuts(),
-            recovery: args.params.recovery(),
-        };
         let result =
             manylights::bench::run_methods(&scene, tracer.as_ref(), &args.methods, &settings)?;
         print!("{}", result.table());

@@ -9,6 +9,7 @@ pub mod brute_force;
 pub mod column_clustering;
 pub mod lightcuts;
 pub mod md_lightcuts;
+pub mod mrcs;
 pub mod sampling_recovery;
 pub mod slicing;
 
@@ -103,15 +104,18 @@ pub enum MethodKind {
     MdLightcuts,
     /// Matrix sampling-and-recovery (Huo et al. 2015).
     SamplingRecovery,
+    /// Matrix Row-Column Sampling (Hašan et al. 2007).
+    Mrcs,
 }
 
 impl MethodKind {
     /// Every method.
-    pub const ALL: [MethodKind; 4] = [
+    pub const ALL: [MethodKind; 5] = [
         MethodKind::Brute,
         MethodKind::Lightcuts,
         MethodKind::MdLightcuts,
         MethodKind::SamplingRecovery,
+        MethodKind::Mrcs,
     ];
 
     /// The name on the command line.
@@ -121,6 +125,7 @@ impl MethodKind {
             MethodKind::Lightcuts => "lightcuts",
             MethodKind::MdLightcuts => "md-lightcuts",
             MethodKind::SamplingRecovery => "sampling-recovery",
+            MethodKind::Mrcs => "mrcs",
         }
     }
 
@@ -136,6 +141,9 @@ impl MethodKind {
             }),
             MethodKind::SamplingRecovery => Box::new(sampling_recovery::SamplingRecovery {
                 params: settings.recovery,
+            }),
+            MethodKind::Mrcs => Box::new(mrcs::Mrcs {
+                params: settings.mrcs,
             }),
         }
     }
