@@ -163,6 +163,65 @@ impl RecoveryParams {
     }
 }
 
+/// Parameters of LightSlice (Ou & Pellacini 2011; methods.md A.2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightSliceParams {
+    /// Most slices of gather points, each with one seed row traced fully (`--slices`, default
+    /// 300, the authors' seed count): the slices are the smallest the kd-tree makes without
+    /// exceeding this many.
+    pub slices: usize,
+    /// Most clusters of VPLs per slice after the local refinement (`--slice-budget`, default
+    /// 600, the authors' budget).
+    pub slice_budget: usize,
+    /// Share of the budget drawn as centres by the global clustering (default 0.3).
+    pub global_share: f32,
+    /// Slices whose seed rows refine a slice's clusters, the slice itself included (default 8).
+    pub neighbour_slices: usize,
+}
+
+impl Default for LightSliceParams {
+    fn default() -> Self {
+        Self {
+            slices: 300,
+            slice_budget: 600,
+            global_share: 0.3,
+            neighbour_slices: 8,
+        }
+    }
+}
+
+impl LightSliceParams {
+    /// Check ranges.
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Param(m));
+        if self.slices == 0 || self.slices > 10_000 {
+            return bad(format!(
+                "--slices must be in 1..=10000, got {}",
+                self.slices
+            ));
+        }
+        if self.slice_budget == 0 || self.slice_budget > 1_000_000 {
+            return bad(format!(
+                "--slice-budget must be in 1..=1000000, got {}",
+                self.slice_budget
+            ));
+        }
+        if !(self.global_share > 0.0 && self.global_share <= 1.0) {
+            return bad(format!(
+                "LightSlice's global share must be in (0, 1], got {}",
+                self.global_share
+            ));
+        }
+        if self.neighbour_slices == 0 || self.neighbour_slices > 64 {
+            return bad(format!(
+                "LightSlice's neighbour slices must be in 1..=64, got {}",
+                self.neighbour_slices
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Parameters of Matrix Row-Column Sampling (Hašan et al. 2007; methods.md A.1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MrcsParams {
@@ -221,6 +280,8 @@ pub struct RenderSettings {
     pub cuts: CutParams,
     /// Parameters of matrix sampling-and-recovery.
     pub recovery: RecoveryParams,
+    /// Parameters of LightSlice.
+    pub lightslice: LightSliceParams,
     /// Parameters of Matrix Row-Column Sampling.
     pub mrcs: MrcsParams,
 }
@@ -233,6 +294,7 @@ impl Default for RenderSettings {
             progress: false,
             cuts: CutParams::default(),
             recovery: RecoveryParams::default(),
+            lightslice: LightSliceParams::default(),
             mrcs: MrcsParams::default(),
         }
     }
@@ -255,6 +317,7 @@ impl RenderSettings {
             )));
         }
         self.recovery.check()?;
+        self.lightslice.check()?;
         self.mrcs.check()?;
         if c.max_cut == 0 || c.max_cut > 1_000_000 {
             return Err(Error::Param(format!(

@@ -8,7 +8,8 @@ use clap::{Args, Parser, Subcommand};
 
 use manylights::accel::{self, Backend, crosscheck};
 use manylights::config::{
-    self, CutParams, MrcsParams, RecoveryParams, RenderConfig, RenderSettings, SceneOverrides,
+    self, CutParams, LightSliceParams, MrcsParams, RecoveryParams, RenderConfig, RenderSettings,
+    SceneOverrides,
 };
 use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
@@ -137,6 +138,14 @@ struct MethodArgs {
     /// Sampling-recovery: skip the separation and shade the predicted matrix (for ablations).
     #[arg(long, help_heading = "Sampling-recovery")]
     no_separation: bool,
+    /// LightSlice: most slices of gather points (6-D kd-tree leaves), each with one seed row
+    /// traced fully.
+    #[arg(long, default_value_t = LightSliceParams::default().slices, help_heading = "LightSlice")]
+    slices: usize,
+    /// LightSlice: most clusters of VPLs per slice (30 % of them found globally, the rest by
+    /// refining per slice), each shaded through one representative.
+    #[arg(long, default_value_t = LightSliceParams::default().slice_budget, help_heading = "LightSlice")]
+    slice_budget: usize,
     /// MRCS: rows (gather points stratified over the image) traced fully.
     #[arg(long, default_value_t = MrcsParams::default().rows, help_heading = "MRCS")]
     rows: usize,
@@ -175,6 +184,14 @@ impl MethodArgs {
         }
     }
 
+    fn lightslice(&self) -> LightSliceParams {
+        LightSliceParams {
+            slices: self.slices,
+            slice_budget: self.slice_budget,
+            ..LightSliceParams::default()
+        }
+    }
+
     fn mrcs(&self) -> MrcsParams {
         MrcsParams {
             rows: self.rows,
@@ -191,6 +208,7 @@ impl MethodArgs {
             progress: !scene.quiet,
             cuts: self.cuts(),
             recovery: self.recovery(),
+            lightslice: self.lightslice(),
             mrcs: self.mrcs(),
         };
         settings.check()?;
@@ -281,15 +299,15 @@ struct RenderArgs {
     scene: SceneArgs,
     /// Gathering method: brute (every VPL with a shadow ray; the ground truth), lightcuts
     /// (Walter et al. 2005), md-lightcuts (Multidimensional Lightcuts, Walter et al. 2006; use
-    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), mrcs (Matrix Row-Column
-    /// Sampling, Hašan et al. 2007).
+    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), lightslice (Ou & Pellacini
+    /// 2011), mrcs (Matrix Row-Column Sampling, Hašan et al. 2007).
     #[arg(long, default_value = "brute")]
     method: MethodKind,
     /// The methods' parameters.
     #[command(flatten)]
     params: MethodArgs,
-    /// Sampling-recovery: also write a PNG colouring each pixel by its slice, failed
-    /// (repaired) slices in red.
+    /// Sampling-recovery and LightSlice: also write a PNG colouring each pixel by its slice,
+    /// failed (repaired) slices in red.
     #[arg(long)]
     debug_slices: Option<PathBuf>,
     /// Ray tracing back end: embree (system Embree) or bvh (pure-Rust obvhs CWBVH).

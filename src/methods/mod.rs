@@ -8,6 +8,7 @@
 pub mod brute_force;
 pub mod column_clustering;
 pub mod lightcuts;
+pub mod lightslice;
 pub mod md_lightcuts;
 pub mod mrcs;
 pub mod sampling_recovery;
@@ -104,17 +105,21 @@ pub enum MethodKind {
     MdLightcuts,
     /// Matrix sampling-and-recovery (Huo et al. 2015).
     SamplingRecovery,
+    /// LightSlice (Ou & Pellacini 2011).
+    #[serde(rename = "lightslice")]
+    LightSlice,
     /// Matrix Row-Column Sampling (Hašan et al. 2007).
     Mrcs,
 }
 
 impl MethodKind {
     /// Every method.
-    pub const ALL: [MethodKind; 5] = [
+    pub const ALL: [MethodKind; 6] = [
         MethodKind::Brute,
         MethodKind::Lightcuts,
         MethodKind::MdLightcuts,
         MethodKind::SamplingRecovery,
+        MethodKind::LightSlice,
         MethodKind::Mrcs,
     ];
 
@@ -125,6 +130,7 @@ impl MethodKind {
             MethodKind::Lightcuts => "lightcuts",
             MethodKind::MdLightcuts => "md-lightcuts",
             MethodKind::SamplingRecovery => "sampling-recovery",
+            MethodKind::LightSlice => "lightslice",
             MethodKind::Mrcs => "mrcs",
         }
     }
@@ -141,6 +147,9 @@ impl MethodKind {
             }),
             MethodKind::SamplingRecovery => Box::new(sampling_recovery::SamplingRecovery {
                 params: settings.recovery,
+            }),
+            MethodKind::LightSlice => Box::new(lightslice::LightSlice {
+                params: settings.lightslice,
             }),
             MethodKind::Mrcs => Box::new(mrcs::Mrcs {
                 params: settings.mrcs,
