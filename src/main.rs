@@ -65,11 +65,7 @@ struct BenchMethodsArgs {
     #[command(flatten)]
     scene: SceneArgs,
     /// Methods to compare, comma-separated (brute force is the reference when included).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "brute,lightcuts,md-lightcuts"
-    )]
+    #[arg(long, value_delimiter = ',', default_values_t = MethodKind::ALL)]
     methods: Vec<MethodKind>,
     /// Ray tracing back end.
     #[arg(long, default_value_t = Backend::default_available())]
