@@ -163,6 +163,110 @@ impl RecoveryParams {
     }
 }
 
+/// Parameters of LightSlice (Ou & Pellacini 2011; methods.md A.2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightSliceParams {
+    /// Most slices of gather points, each with one seed row traced fully (`--slices`, default
+    /// 300, the authors' seed count): the slices are the smallest the kd-tree makes without
+    /// exceeding this many.
+    pub slices: usize,
+    /// Most clusters of VPLs per slice after the local refinement (`--slice-budget`, default
+    /// 600, the authors' budget).
+    pub slice_budget: usize,
+    /// Share of the budget drawn as centres by the global clustering (default 0.3).
+    pub global_share: f32,
+    /// Slices whose seed rows refine a slice's clusters, the slice itself included (default 8).
+    pub neighbour_slices: usize,
+}
+
+impl Default for LightSliceParams {
+    fn default() -> Self {
+        Self {
+            slices: 300,
+            slice_budget: 600,
+            global_share: 0.3,
+            neighbour_slices: 8,
+        }
+    }
+}
+
+impl LightSliceParams {
+    /// Check ranges.
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Param(m));
+        if self.slices == 0 || self.slices > 10_000 {
+            return bad(format!(
+                "--slices must be in 1..=10000, got {}",
+                self.slices
+            ));
+        }
+        if self.slice_budget == 0 || self.slice_budget > 1_000_000 {
+            return bad(format!(
+                "--slice-budget must be in 1..=1000000, got {}",
+                self.slice_budget
+            ));
+        }
+        if !(self.global_share > 0.0 && self.global_share <= 1.0) {
+            return bad(format!(
+                "LightSlice's global share must be in (0, 1], got {}",
+                self.global_share
+            ));
+        }
+        if self.neighbour_slices == 0 || self.neighbour_slices > 64 {
+            return bad(format!(
+                "LightSlice's neighbour slices must be in 1..=64, got {}",
+                self.neighbour_slices
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Parameters of Matrix Row-Column Sampling (Hašan et al. 2007; methods.md A.1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MrcsParams {
+    /// Rows (gather points, stratified over the image) traced fully (`--rows`, default 300).
+    pub rows: usize,
+    /// Clusters of VPLs, each shaded through one representative (`--clusters`, default 600).
+    pub clusters: usize,
+    /// Share of the clusters drawn as centres by the sampling-based clustering, before the
+    /// top-down splitting makes the rest (default 0.5, the paper's c/2).
+    pub sampled_share: f32,
+}
+
+impl Default for MrcsParams {
+    fn default() -> Self {
+        Self {
+            rows: 300,
+            clusters: 600,
+            sampled_share: 0.5,
+        }
+    }
+}
+
+impl MrcsParams {
+    /// Check ranges.
+    pub fn check(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::Param(m));
+        if self.rows == 0 || self.rows > 10_000 {
+            return bad(format!("--rows must be in 1..=10000, got {}", self.rows));
+        }
+        if self.clusters == 0 || self.clusters > 1_000_000 {
+            return bad(format!(
+                "--clusters must be in 1..=1000000, got {}",
+                self.clusters
+            ));
+        }
+        if !(self.sampled_share > 0.0 && self.sampled_share <= 1.0) {
+            return bad(format!(
+                "MRCS's sampled share must be in (0, 1], got {}",
+                self.sampled_share
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Settings of a render that do not come from the scene file.
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
@@ -179,6 +283,10 @@ pub struct RenderSettings {
     /// Most bytes the render may need by [`crate::memory::Estimate`] (default:
     /// [`crate::memory::default_limit`], 75 % of physical memory).
     pub max_memory: u64,
+    /// Parameters of LightSlice.
+    pub lightslice: LightSliceParams,
+    /// Parameters of Matrix Row-Column Sampling.
+    pub mrcs: MrcsParams,
 }
 
 impl Default for RenderSettings {
@@ -190,6 +298,8 @@ impl Default for RenderSettings {
             cuts: CutParams::default(),
             recovery: RecoveryParams::default(),
             max_memory: crate::memory::default_limit(),
+            lightslice: LightSliceParams::default(),
+            mrcs: MrcsParams::default(),
         }
     }
 }
@@ -211,6 +321,8 @@ impl RenderSettings {
             )));
         }
         self.recovery.check()?;
+        self.lightslice.check()?;
+        self.mrcs.check()?;
         if c.max_cut == 0 || c.max_cut > 1_000_000 {
             return Err(Error::Param(format!(
                 "--max-cut must be in 1..=1000000, got {}",
@@ -336,10 +448,10 @@ impl RenderConfig {
                 self.exposure
             )));
         }
-        if self.debug_slices.is_some() && self.settings.method != MethodKind::SamplingRecovery {
+        if self.debug_slices.is_some() && !self.settings.method.has_slices() {
             return Err(Error::Param(format!(
-                "--debug-slices shows sampling-recovery's slices, but the method is {}: add \
-                 --method sampling-recovery or drop --debug-slices",
+                "--debug-slices shows the slices of sampling-recovery or lightslice, but the \
+                 method is {}: choose one of those or drop --debug-slices",
                 self.settings.method
             )));
         }

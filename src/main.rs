@@ -8,7 +8,8 @@ use clap::{Args, Parser, Subcommand};
 
 use manylights::accel::{self, Backend};
 use manylights::config::{
-    self, CutParams, RecoveryParams, RenderConfig, RenderSettings, SceneOverrides,
+    self, CutParams, LightSliceParams, MrcsParams, RecoveryParams, RenderConfig, RenderSettings,
+    SceneOverrides,
 };
 use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
@@ -65,11 +66,7 @@ struct BenchMethodsArgs {
     #[command(flatten)]
     scene: SceneArgs,
     /// Methods to compare, comma-separated (brute force is the reference when included).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "brute,lightcuts,md-lightcuts"
-    )]
+    #[arg(long, value_delimiter = ',', default_values_t = MethodKind::ALL)]
     methods: Vec<MethodKind>,
     /// Ray tracing back end.
     #[arg(long, default_value_t = Backend::default_available())]
@@ -138,6 +135,21 @@ struct MethodArgs {
     /// Sampling-recovery: skip the separation and shade the predicted matrix (for ablations).
     #[arg(long, help_heading = "Sampling-recovery")]
     no_separation: bool,
+    /// LightSlice: most slices of gather points (6-D kd-tree leaves), each with one seed row
+    /// traced fully.
+    #[arg(long, default_value_t = LightSliceParams::default().slices, help_heading = "LightSlice")]
+    slices: usize,
+    /// LightSlice: most clusters of VPLs per slice (30 % of them found globally, the rest by
+    /// refining per slice), each shaded through one representative.
+    #[arg(long, default_value_t = LightSliceParams::default().slice_budget, help_heading = "LightSlice")]
+    slice_budget: usize,
+    /// MRCS: rows (gather points stratified over the image) traced fully.
+    #[arg(long, default_value_t = MrcsParams::default().rows, help_heading = "MRCS")]
+    rows: usize,
+    /// MRCS: clusters of VPLs (half by sampling, half by splitting), each shaded through one
+    /// representative.
+    #[arg(long, default_value_t = MrcsParams::default().clusters, help_heading = "MRCS")]
+    clusters: usize,
 }
 
 impl MethodArgs {
@@ -167,6 +179,38 @@ impl MethodArgs {
             separation: !self.no_separation,
             ..RecoveryParams::default()
         }
+    }
+
+    fn lightslice(&self) -> LightSliceParams {
+        LightSliceParams {
+            slices: self.slices,
+            slice_budget: self.slice_budget,
+            ..LightSliceParams::default()
+        }
+    }
+
+    fn mrcs(&self) -> MrcsParams {
+        MrcsParams {
+            rows: self.rows,
+            clusters: self.clusters,
+            ..MrcsParams::default()
+        }
+    }
+
+    /// The settings of a render with `method` and these parameters, checked.
+    fn settings(&self, method: MethodKind, scene: &SceneArgs) -> Result<RenderSettings> {
+        let settings = RenderSettings {
+            method,
+            spp: scene.spp,
+            progress: !scene.quiet,
+            cuts: self.cuts(),
+            recovery: self.recovery(),
+            lightslice: self.lightslice(),
+            mrcs: self.mrcs(),
+            max_memory: scene.max_memory(),
+        };
+        settings.check()?;
+        Ok(settings)
     }
 }
 
@@ -268,14 +312,15 @@ struct RenderArgs {
     scene: SceneArgs,
     /// Gathering method: brute (every VPL with a shadow ray; the ground truth), lightcuts
     /// (Walter et al. 2005), md-lightcuts (Multidimensional Lightcuts, Walter et al. 2006; use
-    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015).
+    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), lightslice (Ou & Pellacini
+    /// 2011), mrcs (Matrix Row-Column Sampling, Hašan et al. 2007).
     #[arg(long, default_value = "brute")]
     method: MethodKind,
     /// The methods' parameters.
     #[command(flatten)]
     params: MethodArgs,
-    /// Sampling-recovery only: also write a PNG colouring each pixel by its slice, failed
-    /// (repaired) slices in red.
+    /// Sampling-recovery and LightSlice: also write a PNG colouring each pixel by its slice,
+    /// failed (repaired) slices in red.
     #[arg(long)]
     debug_slices: Option<PathBuf>,
     /// Ray tracing back end: embree (system Embree) or bvh (pure-Rust obvhs CWBVH).
@@ -331,6 +376,8 @@ fn with_extension(path: &Path, ext: &str) -> PathBuf {
 }
 
 fn render(args: RenderArgs) -> Result<ExitCode> {
+    // A bad parameter is an error before anything is loaded or written.
+    let settings = args.params.settings(args.method, &args.scene)?;
     let stem = args
         .scene
         .scene
@@ -350,14 +397,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         scene: args.scene.scene.clone(),
         backend: args.backend,
         threads: args.scene.threads,
-        settings: RenderSettings {
-            method: args.method,
-            spp: args.scene.spp,
-            progress: !args.scene.quiet,
-            cuts: args.params.cuts(),
-            recovery: args.params.recovery(),
-            max_memory: args.scene.max_memory(),
-        },
+        settings,
         overrides: args.scene.overrides(),
         out: out.clone(),
         png: png.clone(),
@@ -521,18 +561,11 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
         bail!("--methods needs at least one method");
     }
     output::prepare(&[("--json", &args.json)])?;
+    let settings = args.params.settings(args.methods[0], &args.scene)?;
     let pool = config::thread_pool(args.scene.threads)?;
     pool.install(|| {
         let scene = args.scene.load()?;
         let tracer = accel::build(args.backend, &scene)?;
-        let settings = RenderSettings {
-            method: args.methods[0],
-            spp: args.scene.spp,
-            progress: !args.scene.quiet,
-            cuts: args.params.cuts(),
-            recovery: args.params.recovery(),
-            max_memory: args.scene.max_memory(),
-        };
         let result =
             manylights::bench::run_methods(&scene, tracer.as_ref(), &args.methods, &settings)?;
         print!("{}", result.table());

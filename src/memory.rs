@@ -198,6 +198,16 @@ impl Estimate {
                 MethodKind::Lightcuts | MethodKind::MdLightcuts => {
                     threads as u64 * settings.cuts.max_cut as u64 * 64
                 }
+                // The reduced matrix (rows × VPLs × RGB, f32) and per-VPL norms and clusters;
+                // LightSlice keeps a row-major copy of its seed matrix while refining.
+                MethodKind::Mrcs => {
+                    let rows = (settings.mrcs.rows as u64).min(samples.max(1));
+                    rows * vpls * 12 + vpls * 64
+                }
+                MethodKind::LightSlice => {
+                    let rows = (settings.lightslice.slices as u64).min(samples.max(1));
+                    2 * rows * vpls * 12 + vpls * 64
+                }
                 MethodKind::Brute => 0,
             },
             total: 0,

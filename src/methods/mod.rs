@@ -6,10 +6,14 @@
 //! methods differ only in the entries they trace and how they estimate the rest.
 
 pub mod brute_force;
+pub mod column_clustering;
 pub mod lightcuts;
+pub mod lightslice;
 pub mod md_lightcuts;
+pub mod mrcs;
 pub mod refine;
 pub mod sampling_recovery;
+pub mod slicing;
 
 use std::fmt;
 use std::str::FromStr;
@@ -62,6 +66,9 @@ pub struct MethodOutput {
     /// Shadow rays traced for each gather point, including any rays spent on shared work
     /// (attributed to the gather points that work served).
     pub shadow_rays: Vec<u32>,
+    /// Of the rays in `shadow_rays`, those that built reduced matrices (LightSlice's seed rows,
+    /// MRCS's rows); 0 for methods without.
+    pub matrix_rays: u64,
     /// For cut methods, the number of (gather, light) pairs in each gather point's cut (a
     /// pixel-wide cut is counted on the pixel's first gather point); empty otherwise.
     pub cut_size: Vec<u32>,
@@ -99,15 +106,22 @@ pub enum MethodKind {
     MdLightcuts,
     /// Matrix sampling-and-recovery (Huo et al. 2015).
     SamplingRecovery,
+    /// LightSlice (Ou & Pellacini 2011).
+    #[serde(rename = "lightslice")]
+    LightSlice,
+    /// Matrix Row-Column Sampling (Hašan et al. 2007).
+    Mrcs,
 }
 
 impl MethodKind {
     /// Every method.
-    pub const ALL: [MethodKind; 4] = [
+    pub const ALL: [MethodKind; 6] = [
         MethodKind::Brute,
         MethodKind::Lightcuts,
         MethodKind::MdLightcuts,
         MethodKind::SamplingRecovery,
+        MethodKind::LightSlice,
+        MethodKind::Mrcs,
     ];
 
     /// The name on the command line.
@@ -117,7 +131,14 @@ impl MethodKind {
             MethodKind::Lightcuts => "lightcuts",
             MethodKind::MdLightcuts => "md-lightcuts",
             MethodKind::SamplingRecovery => "sampling-recovery",
+            MethodKind::LightSlice => "lightslice",
+            MethodKind::Mrcs => "mrcs",
         }
+    }
+
+    /// Whether the method groups gather points into slices (which `--debug-slices` draws).
+    pub fn has_slices(self) -> bool {
+        matches!(self, MethodKind::SamplingRecovery | MethodKind::LightSlice)
     }
 
     /// The method with the parameters of `settings`.
@@ -132,6 +153,12 @@ impl MethodKind {
             }),
             MethodKind::SamplingRecovery => Box::new(sampling_recovery::SamplingRecovery {
                 params: settings.recovery,
+            }),
+            MethodKind::LightSlice => Box::new(lightslice::LightSlice {
+                params: settings.lightslice,
+            }),
+            MethodKind::Mrcs => Box::new(mrcs::Mrcs {
+                params: settings.mrcs,
             }),
         }
     }
