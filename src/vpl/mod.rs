@@ -91,8 +91,7 @@ struct LightSampler {
 
 impl LightSampler {
     fn new(scene: &Scene) -> Self {
-        let center = scene.bounds.center();
-        let radius = scene.half_diagonal().max(1e-6) * 1.01;
+        let (center, radius) = bounding_sphere(scene);
         let mut lights = Vec::new();
         let mut power = Vec::new();
         for &t in &scene.emitters {
@@ -155,23 +154,14 @@ fn start_path(scene: &Scene, sampler: &LightSampler, settings: &VplSettings, rng
     let (vpl, beta, ray) = match light {
         LightRef::Triangle(t) => {
             let (u1, u2) = (rng.next_f32(), rng.next_f32());
-            let su = u1.sqrt();
-            let p = surface_point(&scene.triangle(t), su * (1.0 - u2), su * u2);
-            let n = scene.normal(t);
-            let intensity = scene.material(t).ke * (scene.area(t) / p_light);
+            let vpl = emitter_vpl(scene, t, p_light, u1, u2);
+            let n = vpl.normal;
             let dir = sample_cosine(n, rng.next_f32(), rng.next_f32());
-            let vpl = Vpl {
-                position: p.position,
-                normal: n,
-                intensity,
-                kind: VplKind::Oriented,
-                offset: p.offset,
-            };
             // β = L_e cos θ / (p_light p_A pdf_ω) with pdf_ω = cos θ / π.
             (
                 Some(vpl),
-                intensity * PI,
-                spawn_ray(p.position, n, dir, p.offset),
+                vpl.intensity * PI,
+                spawn_ray(vpl.position, n, dir, vpl.offset),
             )
         }
         LightRef::Point(i) => {
@@ -263,6 +253,50 @@ fn trace_paths(
     traced
 }
 
+/// Centre and radius of the sphere around the scene that directional lights' paths start from.
+fn bounding_sphere(scene: &Scene) -> (Vec3, f32) {
+    (
+        scene.bounds.center(),
+        scene.half_diagonal().max(1e-6) * 1.01,
+    )
+}
+
+/// The emitter VPL of emitter triangle `t` at the uniform sample `(u1, u2)` of its area, for a
+/// triangle chosen with probability `p_light`: oriented along the triangle's normal, with
+/// intensity `K_e · A / p_light` (so that its `U_ij` estimates the triangle's direct light).
+pub fn emitter_vpl(scene: &Scene, t: u32, p_light: f32, u1: f32, u2: f32) -> Vpl {
+    let su = u1.sqrt();
+    let p = surface_point(&scene.triangle(t), su * (1.0 - u2), su * u2);
+    Vpl {
+        position: p.position,
+        normal: scene.normal(t),
+        intensity: scene.material(t).ke * (scene.area(t) / p_light),
+        kind: VplKind::Oriented,
+        offset: p.offset,
+    }
+}
+
+/// The scene's point and directional lights as exact VPLs, one each at full strength, point
+/// lights first: the first VPLs of every VPL set.
+pub fn exact_lights(scene: &Scene) -> Vec<Vpl> {
+    let (center, radius) = bounding_sphere(scene);
+    let points = scene.point_lights.iter().map(|l| Vpl {
+        position: l.position,
+        normal: Vec3::Z,
+        intensity: l.intensity,
+        kind: VplKind::Omni,
+        offset: point_offset(l.position),
+    });
+    let directional = scene.directional_lights.iter().map(|l| Vpl {
+        position: center - l.direction * radius,
+        normal: -l.direction,
+        intensity: l.irradiance,
+        kind: VplKind::Directional,
+        offset: 0.0,
+    });
+    points.chain(directional).collect()
+}
+
 /// The diagonal of the box around the VPLs that have a position (all but directional ones);
 /// the light tree's length scale. 1 when there are none.
 pub fn extent(vpls: &[Vpl]) -> f32 {
@@ -289,23 +323,10 @@ pub fn generate_with_progress(
 ) -> VplSet {
     const WAVEFRONT: usize = 256;
     let sampler = LightSampler::new(scene);
-    let mut set = VplSet::default();
-    // Point and directional lights are exact VPLs already: one each, at full strength.
-    set.vpls.extend(scene.point_lights.iter().map(|l| Vpl {
-        position: l.position,
-        normal: Vec3::Z,
-        intensity: l.intensity,
-        kind: VplKind::Omni,
-        offset: point_offset(l.position),
-    }));
-    set.vpls
-        .extend(scene.directional_lights.iter().map(|l| Vpl {
-            position: sampler.center - l.direction * sampler.radius,
-            normal: -l.direction,
-            intensity: l.irradiance,
-            kind: VplKind::Directional,
-            offset: 0.0,
-        }));
+    let mut set = VplSet {
+        vpls: exact_lights(scene),
+        ..VplSet::default()
+    };
     set.emitter_count = set.vpls.len();
     // Direct light only, and no area lights to sample: the exact lights are all there is.
     let wanted = if settings.max_depth == 1 && scene.emitters.is_empty() {
