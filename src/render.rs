@@ -1,4 +1,5 @@
-//! `run(config)`: load → accel → gather → VPLs → method → film → output.
+//! `run(config)`: load → accel → gather → VPLs (for methods that use them) → method → film →
+//! output.
 
 use std::time::Instant;
 
@@ -69,20 +70,28 @@ pub fn render_scene(
         warnings.push("no primary ray hit the scene: the image is black (check the camera)".into());
     }
 
+    let method = settings.method.instance(settings);
     let t = Instant::now();
-    let bar = progress.bar(scene.vpl.count as u64, "VPLs");
-    let vpls = vpl::generate_with_progress(scene, tracer, &scene.vpl, scene.seed, &|n| {
-        bar.set_position(n as u64)
-    });
-    bar.finish_and_clear();
+    let vpls = if method.needs_vpls() {
+        let bar = progress.bar(scene.vpl.count as u64, "VPLs");
+        let vpls = vpl::generate_with_progress(scene, tracer, &scene.vpl, scene.seed, &|n| {
+            bar.set_position(n as u64)
+        });
+        bar.finish_and_clear();
+        vpls
+    } else {
+        vpl::VplSet::default()
+    };
     warnings.extend(vpls.warnings.iter().cloned());
     phases.push(Phase {
         name: "vpls".into(),
         seconds: t.elapsed().as_secs_f64(),
     });
 
-    warnings.extend(shading.warning());
-    let method = settings.method.instance(settings);
+    if method.needs_vpls() {
+        // d_min clamps VPL contributions only.
+        warnings.extend(shading.warning());
+    }
     let tree = if method.needs_tree() {
         let t = Instant::now();
         let tree = LightTree::build(

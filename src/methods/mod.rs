@@ -34,7 +34,7 @@ pub struct Context<'a> {
     pub tracer: &'a dyn Tracer,
     /// The rows of the lighting matrix.
     pub gather: &'a GatherPoints,
-    /// The columns.
+    /// The columns (empty for a method that needs none, [`Method::needs_vpls`]).
     pub vpls: &'a [Vpl],
     /// The light tree over `vpls`, for methods that asked for one ([`Method::needs_tree`]).
     pub tree: Option<&'a LightTree>,
@@ -82,6 +82,10 @@ pub trait Method {
     /// Whether [`Context::tree`] must be built.
     fn needs_tree(&self) -> bool {
         false
+    }
+    /// Whether [`Context::vpls`] must be generated (all but the path tracer).
+    fn needs_vpls(&self) -> bool {
+        true
     }
     /// Compute the radiance of every gather point.
     fn render(&self, ctx: &Context) -> Result<MethodOutput>;
