@@ -513,7 +513,8 @@ pub fn run_methods(
         backend: tracer.backend().name().into(),
         resolution: [scene.camera.width, scene.camera.height],
         spp: settings.spp,
-        vpls: renders.first().map_or(0, |(_, r)| r.stats.vpls),
+        // The path tracer makes none: the count of the methods that use them.
+        vpls: renders.iter().map(|(_, r)| r.stats.vpls).max().unwrap_or(0),
         rows,
     })
 }

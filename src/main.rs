@@ -267,7 +267,8 @@ struct RenderArgs {
     scene: SceneArgs,
     /// Gathering method: brute (every VPL with a shadow ray; the ground truth), lightcuts
     /// (Walter et al. 2005), md-lightcuts (Multidimensional Lightcuts, Walter et al. 2006; use
-    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015).
+    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), path (a path tracer with
+    /// next-event estimation, no VPLs; --spp is its quality, --max-depth its path length).
     #[arg(long, default_value = "brute")]
     method: MethodKind,
     /// The methods' parameters.

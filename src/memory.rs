@@ -171,8 +171,12 @@ impl Estimate {
     ) -> Self {
         let pixels = scene.camera.width as u64 * scene.camera.height as u64;
         let samples = pixels.saturating_mul(settings.spp as u64);
-        let vpls = scene.vpl.count as u64;
         let method = settings.method;
+        let vpls = if method == MethodKind::Path {
+            0
+        } else {
+            scene.vpl.count as u64
+        };
         let mut e = Estimate {
             scene: (scene.positions.len() * 12 + scene.triangles.len() * 16) as u64,
             tracer: backend.map_or(0, |b| {
@@ -182,7 +186,7 @@ impl Estimate {
             points: samples.saturating_mul(method_bytes_per_sample()),
             per_pixel: pixels * PIXEL_BYTES,
             vpls: vpls * vpl_bytes(),
-            tree: if method == MethodKind::Brute {
+            tree: if matches!(method, MethodKind::Brute | MethodKind::Path) {
                 0
             } else {
                 vpls * tree_bytes_per_vpl()
@@ -199,6 +203,13 @@ impl Estimate {
                     threads as u64 * settings.cuts.max_cut as u64 * 64
                 }
                 MethodKind::Brute => 0,
+                // One wavefront per thread: path state and ray buffers, a shadow ray per light.
+                MethodKind::Path => {
+                    let lights = 1 + scene.point_lights.len() + scene.directional_lights.len();
+                    threads as u64
+                        * crate::methods::path_tracer::WAVEFRONT as u64
+                        * (256 + 64 * lights as u64)
+                }
             },
             total: 0,
         };

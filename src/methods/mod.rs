@@ -8,6 +8,7 @@
 pub mod brute_force;
 pub mod lightcuts;
 pub mod md_lightcuts;
+pub mod path_tracer;
 pub mod refine;
 pub mod sampling_recovery;
 
@@ -103,15 +104,18 @@ pub enum MethodKind {
     MdLightcuts,
     /// Matrix sampling-and-recovery (Huo et al. 2015).
     SamplingRecovery,
+    /// A path tracer with next-event estimation, path length matched to the VPL depth.
+    Path,
 }
 
 impl MethodKind {
     /// Every method.
-    pub const ALL: [MethodKind; 4] = [
+    pub const ALL: [MethodKind; 5] = [
         MethodKind::Brute,
         MethodKind::Lightcuts,
         MethodKind::MdLightcuts,
         MethodKind::SamplingRecovery,
+        MethodKind::Path,
     ];
 
     /// The name on the command line.
@@ -121,6 +125,7 @@ impl MethodKind {
             MethodKind::Lightcuts => "lightcuts",
             MethodKind::MdLightcuts => "md-lightcuts",
             MethodKind::SamplingRecovery => "sampling-recovery",
+            MethodKind::Path => "path",
         }
     }
 
@@ -137,6 +142,7 @@ impl MethodKind {
             MethodKind::SamplingRecovery => Box::new(sampling_recovery::SamplingRecovery {
                 params: settings.recovery,
             }),
+            MethodKind::Path => Box::new(path_tracer::PathTracer),
         }
     }
 }
