@@ -11,6 +11,7 @@ pub mod lightcuts;
 pub mod lightslice;
 pub mod md_lightcuts;
 pub mod mrcs;
+pub mod path_tracer;
 pub mod refine;
 pub mod sampling_recovery;
 pub mod slicing;
@@ -38,7 +39,7 @@ pub struct Context<'a> {
     pub tracer: &'a dyn Tracer,
     /// The rows of the lighting matrix.
     pub gather: &'a GatherPoints,
-    /// The columns.
+    /// The columns (empty for a method that needs none, [`Method::needs_vpls`]).
     pub vpls: &'a [Vpl],
     /// The light tree over `vpls`, for methods that asked for one ([`Method::needs_tree`]).
     pub tree: Option<&'a LightTree>,
@@ -90,6 +91,10 @@ pub trait Method {
     fn needs_tree(&self) -> bool {
         false
     }
+    /// Whether [`Context::vpls`] must be generated (all but the path tracer).
+    fn needs_vpls(&self) -> bool {
+        true
+    }
     /// Compute the radiance of every gather point.
     fn render(&self, ctx: &Context) -> Result<MethodOutput>;
 }
@@ -111,17 +116,20 @@ pub enum MethodKind {
     LightSlice,
     /// Matrix Row-Column Sampling (Hašan et al. 2007).
     Mrcs,
+    /// A path tracer with next-event estimation, path length matched to the VPL depth.
+    Path,
 }
 
 impl MethodKind {
     /// Every method.
-    pub const ALL: [MethodKind; 6] = [
+    pub const ALL: [MethodKind; 7] = [
         MethodKind::Brute,
         MethodKind::Lightcuts,
         MethodKind::MdLightcuts,
         MethodKind::SamplingRecovery,
         MethodKind::LightSlice,
         MethodKind::Mrcs,
+        MethodKind::Path,
     ];
 
     /// The name on the command line.
@@ -133,6 +141,7 @@ impl MethodKind {
             MethodKind::SamplingRecovery => "sampling-recovery",
             MethodKind::LightSlice => "lightslice",
             MethodKind::Mrcs => "mrcs",
+            MethodKind::Path => "path",
         }
     }
 
@@ -160,6 +169,7 @@ impl MethodKind {
             MethodKind::Mrcs => Box::new(mrcs::Mrcs {
                 params: settings.mrcs,
             }),
+            MethodKind::Path => Box::new(path_tracer::PathTracer),
         }
     }
 }
