@@ -7,9 +7,9 @@
 #    and unpacks them with dpkg-deb into target/embree4/trixie;
 # 2. builds in target/embree4 (first seeded with a copy of the main build, so that only manylights
 #    itself is compiled again) with EMBREE_DIR pointing there and runs the whole
-#    `cargo test --release`, every test binary under trixie's own ld-linux-x86-64.so.2 and
-#    libraries (the runner), and the `manylights` binary the tests spawn patched with patchelf to
-#    the same interpreter and RPATH;
+#    `cargo test --release`, every test binary and the `manylights` binary the tests spawn patched
+#    with patchelf to run under trixie's own ld-linux-x86-64.so.2 and libraries (interpreter and
+#    RPATH; not a cargo runner, under which a test that spawns itself would spawn the loader);
 # 3. renders the Cornell box with the Embree 3 build and the Embree 4 build and checks that the
 #    EXRs are byte-identical (the EXR writer is deterministic, so equal bytes mean equal pixels).
 # Needs patchelf, dpkg-deb and apt-get; no root. Any failure exits non-zero.
@@ -115,7 +115,6 @@ done
 
 # --- Build against Embree 4 and run the whole test suite under trixie's loader -------------
 export EMBREE_DIR=$root/usr
-export CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$ld_so --library-path $lib"
 bin=$target_dir/release/manylights
 # Only manylights itself depends on the Embree found: on a first run, start from a copy (not
 # hard links: patchelf below edits in place) of the main build's dependencies instead of
@@ -125,11 +124,16 @@ if [ ! -d "$target_dir/release" ] && [ -d "$target/release" ]; then
   cp -a "$target/release" "$target_dir/release"
 fi
 cargo test --release --target-dir "$target_dir" --no-run
-# The tests spawn this binary directly (env!("CARGO_BIN_EXE_manylights")), not through the
-# runner. DT_RPATH (not RUNPATH) so that libembree4's own dependencies are trixie's too. patchelf
-# edits the file in place, so the copy in deps/ it is hard-linked to, which cargo links here
-# again on every run, is patched too.
-patchelf --set-interpreter "$ld_so" --force-rpath --set-rpath "$lib" "$bin"
+# Every test binary, and the binary the tests spawn (env!("CARGO_BIN_EXE_manylights")), gets
+# trixie's interpreter and DT_RPATH (not RUNPATH, so that libembree4's own dependencies are
+# trixie's too). patchelf edits in place, so the hard-linked copies cargo runs are patched too;
+# their fingerprints do not change, so `cargo test` below runs them as they are.
+mapfile -t executables < <(cargo test --release --target-dir "$target_dir" --no-run 2>&1 |
+  sed -n 's/^ *Executable .*(\(.*\))$/\1/p')
+[ ${#executables[@]} -gt 5 ] || die "found only ${#executables[@]} test binaries"
+for exe in "$bin" "${executables[@]}"; do
+  patchelf --set-interpreter "$ld_so" --force-rpath --set-rpath "$lib" "$exe"
+done
 patchelf --print-needed "$bin" | grep -qx 'libembree4.so.4' || die "$bin does not link libembree4.so.4"
 # Every library the binary loads must come from the unpacked trixie packages.
 loaded=$(LD_TRACE_LOADED_OBJECTS=1 "$bin")
@@ -139,7 +143,7 @@ fi
 cargo test --release --target-dir "$target_dir"
 
 # --- The Cornell box, Embree 3 against Embree 4: the same bytes ----------------------------
-unset EMBREE_DIR CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER
+unset EMBREE_DIR
 # The binary the main `cargo test --release` tested (`cargo build` would build other features of
 # the dependencies, without the dev-dependencies', and so rebuild them).
 cargo test --release --no-run

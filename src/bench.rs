@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::accel::{Backend, Hit, Tracer};
+use crate::accel::{Backend, Tracer};
 use crate::scene::Scene;
 use crate::verify::ray_sets::{RayKind, RaySets, trace};
 
@@ -216,7 +216,7 @@ fn raw_embree(
     let (mut layer_s, mut raw_s) = ((0.0f64, 0), (0.0f64, 0));
     let (mut layer_p, mut raw_p) = ((0.0f64, 0), (0.0f64, 0));
     let mut occluded = vec![false; sets.shadow.len()];
-    let mut hits = vec![Hit::MISS; sets.primary.len()];
+    let mut hits = vec![crate::accel::Hit::MISS; sets.primary.len()];
     // Warm up (page in both copies of the rays), then interleave layer and raw calls.
     shadow.occluded_raw(&tracer);
     primary.intersect_raw(&tracer);

@@ -8,269 +8,302 @@ use crate::accel::Backend;
 use crate::error::{Error, Result};
 use crate::light_tree::Builder;
 use crate::methods::MethodKind;
-use crate::scene::Scene;
+use crate::scene::{DEPTHS, IMAGE_SIZES, Scene, VPL_COUNTS};
+
+/// An interval of allowed values of a numeric parameter, open or closed at either end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Range {
+    lo: f64,
+    hi: f64,
+    lo_open: bool,
+    hi_open: bool,
+}
+
+impl Range {
+    /// `[lo, hi]`.
+    pub const fn closed(lo: f64, hi: f64) -> Self {
+        Self {
+            lo,
+            hi,
+            lo_open: false,
+            hi_open: false,
+        }
+    }
+
+    /// `(lo, hi)`.
+    pub const fn open(lo: f64, hi: f64) -> Self {
+        Self {
+            lo,
+            hi,
+            lo_open: true,
+            hi_open: true,
+        }
+    }
+
+    /// `(lo, hi]`.
+    pub const fn open_closed(lo: f64, hi: f64) -> Self {
+        Self {
+            lo,
+            hi,
+            lo_open: true,
+            hi_open: false,
+        }
+    }
+
+    /// Whether `v` is in the interval (never for NaN).
+    pub fn contains(&self, v: f64) -> bool {
+        let above = if self.lo_open {
+            v > self.lo
+        } else {
+            v >= self.lo
+        };
+        let below = if self.hi_open {
+            v < self.hi
+        } else {
+            v <= self.hi
+        };
+        above && below
+    }
+}
+
+impl std::fmt::Display for Range {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}{}, {}{}",
+            if self.lo_open { '(' } else { '[' },
+            self.lo,
+            self.hi,
+            if self.hi_open { ')' } else { ']' }
+        )
+    }
+}
+
+/// A number a parameter may be: parsed from text and compared with a [`Range`].
+pub trait Number: std::str::FromStr + Copy + Send + Sync + 'static {
+    /// The value as f64, for the comparison.
+    fn as_f64(self) -> f64;
+}
+macro_rules! number {
+    ($($t:ty),*) => {$(
+        impl Number for $t {
+            fn as_f64(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
+}
+number!(f32, f64, u32, u64, usize);
+
+/// The command-line parser of a parameter of type `T` allowed in `range`: the one place each
+/// parameter's range is written, used by clap and by [`check_fields`].
+pub fn within<T: Number>(range: Range) -> impl Fn(&str) -> std::result::Result<T, String> + Clone {
+    move |text: &str| {
+        let v: T = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("must be a number in {range}, got '{text}'"))?;
+        if range.contains(v.as_f64()) {
+            Ok(v)
+        } else {
+            Err(format!("must be in {range}, got {text}"))
+        }
+    }
+}
+
+/// The defaults of a parameter struct: what its command line gives when no flag is set (the
+/// one place each default is written).
+pub fn defaults<T: clap::Args + clap::FromArgMatches>() -> T {
+    let cmd = T::augment_args(clap::Command::new("defaults").no_binary_name(true));
+    let matches = cmd
+        .try_get_matches_from(std::iter::empty::<&str>())
+        .expect("every parameter has a default");
+    T::from_arg_matches(&matches).expect("every parameter has a default")
+}
+
+/// Check every field of `params` with its own command-line parser, so that a struct built in
+/// code obeys the same ranges as the flags. Errors name the field (`what`: the struct).
+pub fn check_fields<T: clap::Args + Serialize>(what: &str, params: &T) -> Result<()> {
+    let cmd = T::augment_args(clap::Command::new("check").no_binary_name(true));
+    let fields = serde_json::to_value(params).map_err(|e| Error::Param(e.to_string()))?;
+    for arg in cmd.get_arguments() {
+        let (id, Some(long)) = (arg.get_id().as_str(), arg.get_long()) else {
+            continue;
+        };
+        let text = match fields.get(id) {
+            Some(serde_json::Value::Number(n)) => n.to_string(),
+            Some(serde_json::Value::String(s)) => s.clone(),
+            // Switches have nothing to check; a NaN serialises as null.
+            Some(serde_json::Value::Bool(_)) | None => continue,
+            Some(_) => "NaN".into(),
+        };
+        if let Err(e) = cmd
+            .clone()
+            .try_get_matches_from([format!("--{long}={text}")])
+        {
+            let why =
+                std::error::Error::source(&e).map_or_else(|| e.to_string(), |s| s.to_string());
+            return Err(Error::Param(format!("{what}: {id} {why}")));
+        }
+    }
+    Ok(())
+}
 
 /// Parameters of the light-cut methods (Lightcuts, Multidimensional Lightcuts).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+#[command(next_help_heading = "Lightcuts and MDLC")]
 pub struct CutParams {
-    /// Refine until every cut node's error bound is at most ε × the estimate (default 0.02,
-    /// the Lightcuts paper's 2 %).
+    /// Refine until every cut node's error bound is at most ε × the estimate (the Lightcuts
+    /// paper's 2 %).
+    #[arg(long, default_value_t = 0.02, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub epsilon: f32,
-    /// Most nodes (or gather × light pairs) in a cut (default 1000).
+    /// Most nodes (gather × light pairs for MDLC) in a cut.
+    #[arg(long, default_value_t = 1000, value_parser = within::<usize>(Range::closed(1.0, 1e6)))]
     pub max_cut: usize,
-    /// How the light tree is built (default: agglomerative).
+    /// How the light tree is built: bottom-up greedy merging, or top-down binned splits.
+    #[arg(long = "light-tree", value_name = "BUILDER", value_enum, default_value_t = Builder::Agglomerative)]
     pub tree: Builder,
 }
 
 impl Default for CutParams {
     fn default() -> Self {
-        Self {
-            epsilon: 0.02,
-            max_cut: 1000,
-            tree: Builder::default(),
-        }
+        defaults()
     }
 }
 
 /// Parameters of matrix sampling-and-recovery (Huo et al. 2015; methods.md §2).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+#[command(next_help_heading = "Sampling-recovery")]
 pub struct RecoveryParams {
-    /// α of the cut threshold Γ = α Σ Γ_j (supplement Eq. 2); default 0.0015 (the paper's 0.01
-    /// leaves 3× Lightcuts' clustering error with our Γ; 0.04 and above gives blocky shadows).
+    /// α of the cut threshold Γ = α Σ Γ_j (supplement Eq. 2). The paper's 0.01 leaves 3×
+    /// Lightcuts' clustering error with our Γ; 0.04 and above gives blocky shadows.
+    #[arg(long, default_value_t = 0.0015, value_parser = within::<f32>(Range::open(0.0, 1.0)))]
     pub alpha: f32,
-    /// Most gather points per slice (default 1024).
+    /// Most gather points per slice.
+    #[arg(long, default_value_t = 1024, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub slice_size: usize,
-    /// Most columns of a slice's cut (default 4096).
+    /// Most columns of a slice's cut.
+    #[arg(id = "slice_max_cut", long = "slice-max-cut", value_name = "SLICE_MAX_CUT",
+          default_value_t = 4096, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
+    #[serde(rename = "slice_max_cut")]
     pub max_cut: usize,
-    /// Probe rows per slice for Γ_j (default 16).
+    /// Probe rows per slice for Γ_j.
+    #[arg(long, default_value_t = 16, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub probe_rows: usize,
-    /// Nodes of the cut every slice starts from, the brightest split first (default 64).
+    /// Nodes of the cut every slice starts from, the brightest split first.
+    #[arg(long, default_value_t = 64, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub initial_cut: usize,
-    /// Levels below a cut node whose representatives also stand for it when Γ_j borrows
-    /// F_k (default 2: up to 7 representatives).
+    /// Levels below a cut node whose representatives also stand for it when Γ_j borrows F_k
+    /// (2: up to 7 representatives).
+    #[arg(long, default_value_t = 2, value_parser = within::<usize>(Range::closed(0.0, 8.0)))]
     pub sub_depth: usize,
-    /// Most list positions N(j) reaches each way (default 8).
+    /// Most list positions N(j) (supplement Eq. 1) reaches each way.
+    #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(0.0, 1024.0)))]
     pub max_walk: usize,
-    /// ρ₀: share of each column traced at first, and added per adaptive round (default 0.08).
+    /// ρ₀: share of each column traced at first, and added per adaptive round.
+    #[arg(long, default_value_t = 0.08, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub sample_rate: f32,
-    /// Fresh rows per column and round that validate the prediction (default 32).
+    /// Fresh rows per column and round that validate the prediction (at least 1: the
+    /// validation is the method's own check).
+    #[arg(long, default_value_t = 32, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub validation_batch: usize,
     /// Share of wrongly predicted validation rows above which a column gets more samples
-    /// (default 0.03: one wrong row in 32 passes, two do not).
+    /// (0.03: one wrong row in 32 passes, two do not).
+    #[arg(long, default_value_t = 0.03, value_parser = within::<f32>(Range::closed(0.0, 1.0)))]
     pub validation_threshold: f32,
-    /// Most adaptive rounds (default 4).
+    /// Most adaptive sampling rounds (at least 1: the rounds are the method's repair).
+    #[arg(long, default_value_t = 4, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]
     pub max_rounds: usize,
-    /// Most traced share of a column before it is declared failed (default 0.5).
+    /// Most traced share of a column before it is declared failed (and traced whole).
+    #[arg(long, default_value_t = 0.5, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub max_sample_rate: f32,
-    /// Columns with at most this many non-zero entries are traced whole (default 8).
+    /// Columns with at most this many non-zero entries are traced whole.
+    #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(0.0, 65536.0)))]
     pub exact_below: usize,
-    /// Largest share of Σσ² the rank keeps (default 0.99); less where validation shows the
-    /// predictions' noise is more than the rest.
+    /// Largest share of Σσ² the rank keeps; less where validation shows the predictions'
+    /// noise is more than the rest.
+    #[arg(long, default_value_t = 0.99, value_parser = within::<f64>(Range::open_closed(0.0, 1.0)))]
     pub energy: f64,
-    /// Largest rank (default 32).
+    /// Largest rank.
+    #[arg(long, default_value_t = 32, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]
     pub max_rank: usize,
-    /// Most separation iterations (default 30).
+    /// Most separation iterations.
+    #[arg(long, default_value_t = 30, value_parser = within::<u32>(Range::closed(0.0, 10000.0)))]
     pub max_iterations: u32,
-    /// Separation stops when XY changes by less than this (relative) between iterations
-    /// (default 1e-2).
+    /// The separation stops when XY changes by less than this (relative) between iterations.
+    #[arg(long, default_value_t = 1e-2, value_parser = within::<f64>(Range::open_closed(0.0, 1.0)))]
     pub tolerance: f64,
-    /// Run the separation (default true); off, predicted entries are used as they are.
+    /// Whether the separation runs. `--no-separation` skips it and shades the predicted
+    /// entries as they are: an ablation switch, recorded with the parameters in the stats JSON.
+    #[arg(long = "no-separation", action = clap::ArgAction::SetFalse)]
     pub separation: bool,
-    /// Separate only slices whose expected wrong-prediction energy (validation error × U²
-    /// of the untraced entries) exceeds this share of ‖D‖² (default 0.002).
+    /// Separate only slices whose expected wrong-prediction energy (validation error × U² of
+    /// the untraced entries) exceeds this share of ‖D‖².
+    #[arg(long, default_value_t = 0.002, value_parser = within::<f64>(Range::closed(0.0, 1.0)))]
     pub min_noise: f64,
 }
 
 impl Default for RecoveryParams {
     fn default() -> Self {
-        Self {
-            alpha: 0.0015,
-            slice_size: 1024,
-            max_cut: 4096,
-            probe_rows: 16,
-            initial_cut: 64,
-            sub_depth: 2,
-            max_walk: 8,
-            sample_rate: 0.08,
-            validation_batch: 32,
-            validation_threshold: 0.03,
-            max_rounds: 4,
-            max_sample_rate: 0.5,
-            exact_below: 8,
-            energy: 0.99,
-            max_rank: 32,
-            max_iterations: 30,
-            tolerance: 1e-2,
-            separation: true,
-            min_noise: 0.002,
-        }
-    }
-}
-
-impl RecoveryParams {
-    /// Check ranges.
-    pub fn check(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::Param(m));
-        if !(self.alpha > 0.0 && self.alpha < 1.0) {
-            return bad(format!("--alpha must be in (0, 1), got {}", self.alpha));
-        }
-        if self.slice_size == 0 || self.slice_size > 65_536 {
-            return bad(format!(
-                "--slice-size must be in 1..=65536, got {}",
-                self.slice_size
-            ));
-        }
-        if self.max_cut == 0 || self.max_cut > 65_536 {
-            return bad(format!(
-                "--slice-max-cut must be in 1..=65536, got {}",
-                self.max_cut
-            ));
-        }
-        if self.probe_rows == 0 {
-            return bad("--probe-rows must be at least 1".into());
-        }
-        if !(self.sample_rate > 0.0 && self.sample_rate <= 1.0) {
-            return bad(format!(
-                "--sample-rate must be in (0, 1], got {}",
-                self.sample_rate
-            ));
-        }
-        if !(self.validation_threshold >= 0.0 && self.validation_threshold <= 1.0) {
-            return bad(format!(
-                "--validation-threshold must be in [0, 1], got {}",
-                self.validation_threshold
-            ));
-        }
-        if !(self.max_sample_rate > 0.0 && self.max_sample_rate <= 1.0) {
-            return bad(format!(
-                "--max-sample-rate must be in (0, 1], got {}",
-                self.max_sample_rate
-            ));
-        }
-        if !(self.energy > 0.0 && self.energy <= 1.0) {
-            return bad(format!("--energy must be in (0, 1], got {}", self.energy));
-        }
-        if self.max_rank == 0 {
-            return bad("--max-rank must be at least 1".into());
-        }
-        if self.tolerance.is_nan() || self.tolerance <= 0.0 {
-            return bad(format!(
-                "--tolerance must be positive, got {}",
-                self.tolerance
-            ));
-        }
-        Ok(())
+        defaults()
     }
 }
 
 /// Parameters of LightSlice (Ou & Pellacini 2011; methods.md A.2).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+#[command(next_help_heading = "LightSlice")]
 pub struct LightSliceParams {
-    /// Most slices of gather points, each with one seed row traced fully (`--slices`, default
-    /// 300, the authors' seed count): the slices are the smallest the kd-tree makes without
-    /// exceeding this many.
+    /// Most slices of gather points, each with one seed row traced fully (the authors' seed
+    /// count): the slices are the smallest the kd-tree makes without exceeding this many.
+    #[arg(long, default_value_t = 300, value_parser = within::<usize>(Range::closed(1.0, 10000.0)))]
     pub slices: usize,
-    /// Most clusters of VPLs per slice after the local refinement (`--slice-budget`, default
-    /// 600, the authors' budget).
+    /// Most clusters of VPLs per slice after the local refinement (the authors' budget).
+    #[arg(long, default_value_t = 600, value_parser = within::<usize>(Range::closed(1.0, 1e6)))]
     pub slice_budget: usize,
-    /// Share of the budget drawn as centres by the global clustering (default 0.3).
+    /// Share of the budget drawn as centres by the global clustering.
+    #[arg(long, default_value_t = 0.3, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub global_share: f32,
-    /// Slices whose seed rows refine a slice's clusters, the slice itself included (default 8).
+    /// Slices whose seed rows refine a slice's clusters, the slice itself included.
+    #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(1.0, 64.0)))]
     pub neighbour_slices: usize,
 }
 
 impl Default for LightSliceParams {
     fn default() -> Self {
-        Self {
-            slices: 300,
-            slice_budget: 600,
-            global_share: 0.3,
-            neighbour_slices: 8,
-        }
-    }
-}
-
-impl LightSliceParams {
-    /// Check ranges.
-    pub fn check(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::Param(m));
-        if self.slices == 0 || self.slices > 10_000 {
-            return bad(format!(
-                "--slices must be in 1..=10000, got {}",
-                self.slices
-            ));
-        }
-        if self.slice_budget == 0 || self.slice_budget > 1_000_000 {
-            return bad(format!(
-                "--slice-budget must be in 1..=1000000, got {}",
-                self.slice_budget
-            ));
-        }
-        if !(self.global_share > 0.0 && self.global_share <= 1.0) {
-            return bad(format!(
-                "LightSlice's global share must be in (0, 1], got {}",
-                self.global_share
-            ));
-        }
-        if self.neighbour_slices == 0 || self.neighbour_slices > 64 {
-            return bad(format!(
-                "LightSlice's neighbour slices must be in 1..=64, got {}",
-                self.neighbour_slices
-            ));
-        }
-        Ok(())
+        defaults()
     }
 }
 
 /// Parameters of Matrix Row-Column Sampling (Hašan et al. 2007; methods.md A.1).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+#[command(next_help_heading = "Matrix Row-Column Sampling")]
 pub struct MrcsParams {
-    /// Rows (gather points, stratified over the image) traced fully (`--rows`, default 300).
+    /// Rows (gather points, stratified over the image) traced fully.
+    #[arg(long, default_value_t = 300, value_parser = within::<usize>(Range::closed(1.0, 10000.0)))]
     pub rows: usize,
-    /// Clusters of VPLs, each shaded through one representative (`--clusters`, default 600).
+    /// Clusters of VPLs, each shaded through one representative.
+    #[arg(long, default_value_t = 600, value_parser = within::<usize>(Range::closed(1.0, 1e6)))]
     pub clusters: usize,
     /// Share of the clusters drawn as centres by the sampling-based clustering, before the
-    /// top-down splitting makes the rest (default 0.5, the paper's c/2).
+    /// top-down splitting makes the rest (the paper's c/2).
+    #[arg(long, default_value_t = 0.5, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub sampled_share: f32,
 }
 
 impl Default for MrcsParams {
     fn default() -> Self {
-        Self {
-            rows: 300,
-            clusters: 600,
-            sampled_share: 0.5,
-        }
-    }
-}
-
-impl MrcsParams {
-    /// Check ranges.
-    pub fn check(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::Param(m));
-        if self.rows == 0 || self.rows > 10_000 {
-            return bad(format!("--rows must be in 1..=10000, got {}", self.rows));
-        }
-        if self.clusters == 0 || self.clusters > 1_000_000 {
-            return bad(format!(
-                "--clusters must be in 1..=1000000, got {}",
-                self.clusters
-            ));
-        }
-        if !(self.sampled_share > 0.0 && self.sampled_share <= 1.0) {
-            return bad(format!(
-                "MRCS's sampled share must be in (0, 1], got {}",
-                self.sampled_share
-            ));
-        }
-        Ok(())
+        defaults()
     }
 }
 
 /// Settings of a render that do not come from the scene file.
 #[derive(Clone, Debug)]
 pub struct RenderSettings {
-    /// The gathering method (default: brute force).
+    /// The gathering method (default: the main method, sampling-recovery).
     pub method: MethodKind,
     /// Gather points per pixel (default 1, the pixel centre).
     pub spp: u32,
@@ -292,7 +325,7 @@ pub struct RenderSettings {
 impl Default for RenderSettings {
     fn default() -> Self {
         Self {
-            method: MethodKind::Brute,
+            method: MethodKind::SamplingRecovery,
             spp: 1,
             progress: false,
             cuts: CutParams::default(),
@@ -305,75 +338,77 @@ impl Default for RenderSettings {
 }
 
 impl RenderSettings {
-    /// Check ranges.
+    /// Check ranges: `spp`, and every method's parameters ([`check_fields`]).
     pub fn check(&self) -> Result<()> {
-        if self.spp == 0 || self.spp > 1024 {
+        if !SPPS.contains(self.spp as f64) {
             return Err(Error::Param(format!(
-                "--spp must be in 1..=1024, got {}",
+                "spp must be in {SPPS}, got {}",
                 self.spp
             )));
         }
-        let c = &self.cuts;
-        if !(c.epsilon > 0.0 && c.epsilon <= 1.0) {
-            return Err(Error::Param(format!(
-                "--epsilon must be in (0, 1], got {}",
-                c.epsilon
-            )));
-        }
-        self.recovery.check()?;
-        self.lightslice.check()?;
-        self.mrcs.check()?;
-        if c.max_cut == 0 || c.max_cut > 1_000_000 {
-            return Err(Error::Param(format!(
-                "--max-cut must be in 1..=1000000, got {}",
-                c.max_cut
-            )));
-        }
-        Ok(())
+        check_fields("Lightcuts and MDLC", &self.cuts)?;
+        check_fields("sampling-recovery", &self.recovery)?;
+        check_fields("LightSlice", &self.lightslice)?;
+        check_fields("MRCS", &self.mrcs)
     }
 }
 
 /// Changes to the scene file's settings, from the command line.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, clap::Args)]
 pub struct SceneOverrides {
-    /// Replace the seed.
+    /// Seed of every random stream [default: the scene file's `seed`, else 0].
+    #[arg(long)]
     pub seed: Option<u64>,
     /// Replace the resolution (width, height).
+    #[arg(long, value_parser = parse_resolution, help = crate::memory::resolution_help())]
     pub resolution: Option<(u32, u32)>,
     /// Replace the VPL count.
+    #[arg(long, value_parser = within::<usize>(VPL_COUNTS), help = crate::memory::vpls_help())]
     pub vpls: Option<usize>,
-    /// Replace the light paths' maximum depth.
+    /// Light-path vertices including the light; 1 = direct light only [default: the scene
+    /// file's vpl.max_depth, else 4].
+    #[arg(long, value_parser = within::<u32>(DEPTHS))]
     pub max_depth: Option<u32>,
 }
 
+/// Parse `WIDTHxHEIGHT`, each in [`IMAGE_SIZES`].
+pub fn parse_resolution(s: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got '{s}'"))?;
+    let size = within::<u32>(IMAGE_SIZES);
+    Ok((size(w)?, size(h)?))
+}
+
 impl SceneOverrides {
-    /// Apply to `scene`, checking each value.
+    /// Apply to `scene`, checking each value against the same ranges as the scene file's.
     pub fn apply(&self, scene: &mut Scene) -> Result<()> {
+        let bad = |what: &str, range: Range, v: String| {
+            Err(Error::Param(format!("{what} must be in {range}, got {v}")))
+        };
         if let Some(seed) = self.seed {
             scene.seed = seed;
         }
         if let Some((w, h)) = self.resolution {
-            if w == 0 || h == 0 || w > 16384 || h > 16384 {
-                return Err(Error::Param(format!(
-                    "--resolution must be between 1x1 and 16384x16384, got {w}x{h}"
-                )));
+            if !IMAGE_SIZES.contains(w as f64) || !IMAGE_SIZES.contains(h as f64) {
+                return bad(
+                    "the resolution's width and height",
+                    IMAGE_SIZES,
+                    format!("{w}x{h}"),
+                );
             }
             scene.camera.width = w;
             scene.camera.height = h;
         }
         if let Some(n) = self.vpls {
-            if n == 0 || n > 50_000_000 {
-                return Err(Error::Param(format!(
-                    "--vpls must be in 1..=50000000, got {n}"
-                )));
+            if !VPL_COUNTS.contains(n as f64) {
+                return bad("the VPL count", VPL_COUNTS, n.to_string());
             }
             scene.vpl.count = n;
         }
         if let Some(d) = self.max_depth {
-            if d == 0 || d > crate::scene::MAX_DEPTH {
-                return Err(Error::Param(format!(
-                    "--max-depth must be in 1..=64, got {d}"
-                )));
+            if !DEPTHS.contains(d as f64) {
+                return bad("the light paths' depth", DEPTHS, d.to_string());
             }
             scene.vpl.max_depth = d;
         }
@@ -467,11 +502,18 @@ impl RenderConfig {
 /// Check a thread count.
 pub fn check_threads(threads: Option<usize>) -> Result<()> {
     match threads {
-        Some(0) => Err(Error::Param("--threads must be at least 1".into())),
-        Some(n) if n > 1024 => Err(Error::Param(format!("--threads {n} is more than 1024"))),
+        Some(n) if !THREADS.contains(n as f64) => Err(Error::Param(format!(
+            "the thread count must be in {THREADS}, got {n}"
+        ))),
         _ => Ok(()),
     }
 }
+
+/// The allowed worker thread counts.
+pub const THREADS: Range = Range::closed(1.0, 1024.0);
+
+/// The allowed gather points per pixel.
+pub const SPPS: Range = Range::closed(1.0, 1024.0);
 
 /// A rayon pool with `threads` workers (all cores when `None`).
 pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

@@ -15,11 +15,12 @@
 //!
 //! [`render::run`] strings these together, after [`memory`] has estimated what the render
 //! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them.
-//! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`],
+//! Around them: [`error`], [`choice`] (enums chosen by name), [`rng`] (seeded streams), [`config`] (settings), [`progress`],
 //! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod choice;
 pub mod error;
 pub mod rng;
 pub mod config;

@@ -9,9 +9,8 @@ use clap::{Args, Parser, Subcommand};
 use manylights::accel::{self, Backend};
 use manylights::config::{
     self, CutParams, LightSliceParams, MrcsParams, RecoveryParams, RenderConfig, RenderSettings,
-    SceneOverrides,
+    SceneOverrides, within,
 };
-use manylights::light_tree::Builder;
 use manylights::methods::MethodKind;
 use manylights::verify::crosscheck;
 use manylights::{memory, output, render, scene};
@@ -27,7 +26,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render a scene with one method and write EXR, PNG and stats JSON.
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Trace the rays of a brute-force render on Embree and on the obvhs BVH and compare them.
     Crosscheck(CrosscheckArgs),
     /// Compare an image with a reference (say, a brute-force render of the same scene).
@@ -58,7 +57,7 @@ enum BenchCommand {
     Tracers(BenchTracersArgs),
     /// Time, shadow rays per pixel and error against brute force of several methods on one
     /// scene, with the same VPLs and gather points.
-    Methods(BenchMethodsArgs),
+    Methods(Box<BenchMethodsArgs>),
 }
 
 #[derive(Args)]
@@ -79,134 +78,32 @@ struct BenchMethodsArgs {
     json: PathBuf,
 }
 
-/// Parameters of the methods that have any.
+/// Parameters of the methods that have any: each struct declares its own flags, defaults and
+/// ranges (src/config.rs).
 #[derive(Args)]
 struct MethodArgs {
-    /// Cut methods: refine until every cut node's error bound is at most this fraction of the
-    /// estimate.
-    #[arg(long, default_value_t = CutParams::default().epsilon, help_heading = "Lightcuts and MDLC")]
-    epsilon: f32,
-    /// Cut methods: most nodes (gather × light pairs) in a cut.
-    #[arg(long, default_value_t = CutParams::default().max_cut, help_heading = "Lightcuts and MDLC")]
-    max_cut: usize,
-    /// How the light tree is built, agglomerative (bottom-up greedy) or top-down.
-    #[arg(long, default_value_t = CutParams::default().tree, help_heading = "Lightcuts and MDLC")]
-    light_tree: Builder,
-    /// Sampling-recovery: cut threshold Γ = α Σ Γ_j (supplement Eq. 2); 0.04 and above gives
-    /// blocky shadows.
-    #[arg(long, default_value_t = RecoveryParams::default().alpha, help_heading = "Sampling-recovery")]
-    alpha: f32,
-    /// Sampling-recovery: most gather points per slice.
-    #[arg(long, default_value_t = RecoveryParams::default().slice_size, help_heading = "Sampling-recovery")]
-    slice_size: usize,
-    /// Sampling-recovery: most columns of a slice's cut.
-    #[arg(long, default_value_t = RecoveryParams::default().max_cut, help_heading = "Sampling-recovery")]
-    slice_max_cut: usize,
-    /// Sampling-recovery: probe rows per slice for the cut.
-    #[arg(long, default_value_t = RecoveryParams::default().probe_rows, help_heading = "Sampling-recovery")]
-    probe_rows: usize,
-    /// Sampling-recovery: share of each column traced at first (ρ₀), and added per round.
-    #[arg(long, default_value_t = RecoveryParams::default().sample_rate, help_heading = "Sampling-recovery")]
-    sample_rate: f32,
-    /// Sampling-recovery: fresh rows per column and round that validate the prediction.
-    #[arg(long, default_value_t = RecoveryParams::default().validation_batch, help_heading = "Sampling-recovery")]
-    validation_batch: usize,
-    /// Sampling-recovery: validation error above which a column gets more samples.
-    #[arg(long, default_value_t = RecoveryParams::default().validation_threshold, help_heading = "Sampling-recovery")]
-    validation_threshold: f32,
-    /// Sampling-recovery: most adaptive sampling rounds.
-    #[arg(long, default_value_t = RecoveryParams::default().max_rounds, help_heading = "Sampling-recovery")]
-    max_rounds: usize,
-    /// Sampling-recovery: most traced share of a column before it counts as failed.
-    #[arg(long, default_value_t = RecoveryParams::default().max_sample_rate, help_heading = "Sampling-recovery")]
-    max_sample_rate: f32,
-    /// Sampling-recovery: share of the spectral energy the rank keeps.
-    #[arg(long, default_value_t = RecoveryParams::default().energy, help_heading = "Sampling-recovery")]
-    energy: f64,
-    /// Sampling-recovery: largest rank.
-    #[arg(long, default_value_t = RecoveryParams::default().max_rank, help_heading = "Sampling-recovery")]
-    max_rank: usize,
-    /// Sampling-recovery: most separation iterations.
-    #[arg(long, default_value_t = RecoveryParams::default().max_iterations, help_heading = "Sampling-recovery")]
-    max_iterations: u32,
-    /// Sampling-recovery: separation stops when XY changes by less than this between iterations.
-    #[arg(long, default_value_t = RecoveryParams::default().tolerance, help_heading = "Sampling-recovery")]
-    tolerance: f64,
-    /// Sampling-recovery: skip the separation and shade the predicted matrix (for ablations).
-    #[arg(long, help_heading = "Sampling-recovery")]
-    no_separation: bool,
-    /// LightSlice: most slices of gather points (6-D kd-tree leaves), each with one seed row
-    /// traced fully.
-    #[arg(long, default_value_t = LightSliceParams::default().slices, help_heading = "LightSlice")]
-    slices: usize,
-    /// LightSlice: most clusters of VPLs per slice (30 % of them found globally, the rest by
-    /// refining per slice), each shaded through one representative.
-    #[arg(long, default_value_t = LightSliceParams::default().slice_budget, help_heading = "LightSlice")]
-    slice_budget: usize,
-    /// MRCS: rows (gather points stratified over the image) traced fully.
-    #[arg(long, default_value_t = MrcsParams::default().rows, help_heading = "MRCS")]
-    rows: usize,
-    /// MRCS: clusters of VPLs (half by sampling, half by splitting), each shaded through one
-    /// representative.
-    #[arg(long, default_value_t = MrcsParams::default().clusters, help_heading = "MRCS")]
-    clusters: usize,
+    #[command(flatten)]
+    cuts: CutParams,
+    #[command(flatten)]
+    recovery: RecoveryParams,
+    #[command(flatten)]
+    lightslice: LightSliceParams,
+    #[command(flatten)]
+    mrcs: MrcsParams,
 }
 
 impl MethodArgs {
-    fn cuts(&self) -> CutParams {
-        CutParams {
-            epsilon: self.epsilon,
-            max_cut: self.max_cut,
-            tree: self.light_tree,
-        }
-    }
-
-    fn recovery(&self) -> RecoveryParams {
-        RecoveryParams {
-            alpha: self.alpha,
-            slice_size: self.slice_size,
-            max_cut: self.slice_max_cut,
-            probe_rows: self.probe_rows,
-            sample_rate: self.sample_rate,
-            validation_batch: self.validation_batch,
-            validation_threshold: self.validation_threshold,
-            max_rounds: self.max_rounds,
-            max_sample_rate: self.max_sample_rate,
-            energy: self.energy,
-            max_rank: self.max_rank,
-            max_iterations: self.max_iterations,
-            tolerance: self.tolerance,
-            separation: !self.no_separation,
-            ..RecoveryParams::default()
-        }
-    }
-
-    fn lightslice(&self) -> LightSliceParams {
-        LightSliceParams {
-            slices: self.slices,
-            slice_budget: self.slice_budget,
-            ..LightSliceParams::default()
-        }
-    }
-
-    fn mrcs(&self) -> MrcsParams {
-        MrcsParams {
-            rows: self.rows,
-            clusters: self.clusters,
-            ..MrcsParams::default()
-        }
-    }
-
-    /// The settings of a render with `method` and these parameters, checked.
+    /// The render settings of `method` with these parameters and `scene`'s sampling, checked
+    /// before anything is loaded.
     fn settings(&self, method: MethodKind, scene: &SceneArgs) -> Result<RenderSettings> {
         let settings = RenderSettings {
             method,
             spp: scene.spp,
             progress: !scene.quiet,
-            cuts: self.cuts(),
-            recovery: self.recovery(),
-            lightslice: self.lightslice(),
-            mrcs: self.mrcs(),
+            cuts: self.cuts,
+            recovery: self.recovery,
+            lightslice: self.lightslice,
+            mrcs: self.mrcs,
             max_memory: scene.max_memory(),
         };
         settings.check()?;
@@ -219,7 +116,7 @@ struct BenchTracersArgs {
     /// The scene file (TOML).
     scene: PathBuf,
     /// Thread counts to measure, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    #[arg(long, value_delimiter = ',', default_value = "1,2", value_parser = within::<usize>(config::THREADS))]
     threads: Vec<usize>,
     /// Runs per configuration; the best counts.
     #[arg(long, default_value_t = 3)]
@@ -227,12 +124,8 @@ struct BenchTracersArgs {
     /// Shadow rays per gather point (to random VPLs it sees unshadowed).
     #[arg(long, default_value_t = 16)]
     shadow_per_point: usize,
-    /// Image size as WIDTHxHEIGHT [default: the scene file's].
-    #[arg(long, value_parser = parse_resolution)]
-    resolution: Option<(u32, u32)>,
-    /// Number of VPLs [default: the scene file's].
-    #[arg(long)]
-    vpls: Option<usize>,
+    #[command(flatten)]
+    overrides: SceneOverrides,
     /// Back ends to measure, comma-separated [default: every one this build has].
     #[arg(long, value_delimiter = ',')]
     backends: Vec<Backend>,
@@ -247,22 +140,13 @@ struct SceneArgs {
     /// The scene file (TOML).
     scene: PathBuf,
     /// Worker threads [default: one per core].
-    #[arg(long)]
+    #[arg(long, value_parser = within::<usize>(config::THREADS))]
     threads: Option<usize>,
-    /// Seed of every random stream [default: the scene file's `seed`, else 0].
-    #[arg(long)]
-    seed: Option<u64>,
     // Help texts that state a memory cost come from the memory model.
-    #[arg(long, default_value_t = 1, help = memory::spp_help())]
+    #[arg(long, default_value_t = 1, value_parser = within::<u32>(config::SPPS), help = memory::spp_help())]
     spp: u32,
-    #[arg(long, value_parser = parse_resolution, help = memory::resolution_help())]
-    resolution: Option<(u32, u32)>,
-    #[arg(long, help = memory::vpls_help())]
-    vpls: Option<usize>,
-    /// Light-path vertices including the light; 1 = direct light only [default: the scene
-    /// file's vpl.max_depth, else 4].
-    #[arg(long)]
-    max_depth: Option<u32>,
+    #[command(flatten)]
+    overrides: SceneOverrides,
     #[arg(long, value_parser = memory::parse_size, help = max_memory_help())]
     max_memory: Option<u64>,
     /// Hide progress bars.
@@ -297,12 +181,7 @@ impl SceneArgs {
     }
 
     fn overrides(&self) -> SceneOverrides {
-        SceneOverrides {
-            seed: self.seed,
-            resolution: self.resolution,
-            vpls: self.vpls,
-            max_depth: self.max_depth,
-        }
+        self.overrides.clone()
     }
 }
 
@@ -310,12 +189,8 @@ impl SceneArgs {
 struct RenderArgs {
     #[command(flatten)]
     scene: SceneArgs,
-    /// Gathering method: brute (every VPL with a shadow ray; the ground truth), lightcuts
-    /// (Walter et al. 2005), md-lightcuts (Multidimensional Lightcuts, Walter et al. 2006; use
-    /// with --spp 4 or more), sampling-recovery (Huo et al. 2015), lightslice (Ou & Pellacini
-    /// 2011), mrcs (Matrix Row-Column Sampling, Hašan et al. 2007), path (a path tracer with
-    /// next-event estimation, no VPLs; --spp is its quality, --max-depth its path length).
-    #[arg(long, default_value = "brute")]
+    /// Gathering method.
+    #[arg(long, default_value_t = RenderSettings::default().method)]
     method: MethodKind,
     /// The methods' parameters.
     #[command(flatten)]
@@ -324,7 +199,7 @@ struct RenderArgs {
     /// failed (repaired) slices in red.
     #[arg(long)]
     debug_slices: Option<PathBuf>,
-    /// Ray tracing back end: embree (system Embree) or bvh (pure-Rust obvhs CWBVH).
+    /// Ray tracing back end.
     #[arg(long, default_value_t = Backend::default_available())]
     backend: Backend,
     /// Linear EXR to write [default: out/<scene>-<method>.exr].
@@ -358,18 +233,6 @@ struct CrosscheckArgs {
     /// Also write the report (counts and up to 50 disagreements) as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
-}
-
-fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got '{s}'"))?;
-    let parse = |v: &str| {
-        v.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("'{v}' is not a pixel count"))
-    };
-    Ok((parse(w)?, parse(h)?))
 }
 
 fn with_extension(path: &Path, ext: &str) -> PathBuf {
@@ -584,12 +447,7 @@ fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
     }
     output::prepare(&[("--json", &args.json)])?;
     let mut scene = scene::load(&args.scene)?;
-    SceneOverrides {
-        resolution: args.resolution,
-        vpls: args.vpls,
-        ..Default::default()
-    }
-    .apply(&mut scene)?;
+    args.overrides.apply(&mut scene)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
@@ -620,11 +478,11 @@ fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(a) => render(a),
+        Command::Render(a) => render(*a),
         Command::Crosscheck(a) => crosscheck(a),
         Command::Compare(a) => compare(a),
         Command::Bench(BenchCommand::Tracers(a)) => bench_tracers(a),
-        Command::Bench(BenchCommand::Methods(a)) => bench_methods(a),
+        Command::Bench(BenchCommand::Methods(a)) => bench_methods(*a),
     };
     match result {
         Ok(code) => code,

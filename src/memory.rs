@@ -56,6 +56,12 @@ pub const fn method_bytes_per_sample() -> u64 {
     (std::mem::size_of::<GatherPoint>() + 12 + 4 + 4 + 4) as u64
 }
 
+/// Bytes per gather point of the methods that slice them: its 6-D key, its place in its slice's
+/// list, and the slice's results for it (row, radiance, rays) before they are scattered back.
+pub const fn sliced_bytes_per_sample() -> u64 {
+    (std::mem::size_of::<crate::methods::slicing::RowKey>() + 4 + 4 + 12 + 4) as u64
+}
+
 /// Bytes per pixel of the film, the stats and the encoders: emitted radiance and image (RGB
 /// f32), shadow rays and cut size per pixel (u64) and their f64 copies for the summaries, the
 /// EXR's scan lines, the PNG's and heatmaps' 8-bit RGB.
@@ -196,7 +202,8 @@ impl Estimate {
                     let r = &settings.recovery;
                     let rows = (r.slice_size as u64).min(samples.max(1));
                     let columns = (r.max_cut as u64).min(2 * vpls);
-                    threads as u64 * rows * columns * RECOVERY_BYTES_PER_ENTRY
+                    samples.saturating_mul(sliced_bytes_per_sample())
+                        + threads as u64 * rows * columns * RECOVERY_BYTES_PER_ENTRY
                 }
                 // Lightcuts' and MDLC's per-thread heaps hold at most max_cut entries.
                 MethodKind::Lightcuts | MethodKind::MdLightcuts => {
@@ -210,7 +217,9 @@ impl Estimate {
                 }
                 MethodKind::LightSlice => {
                     let rows = (settings.lightslice.slices as u64).min(samples.max(1));
-                    2 * rows * vpls * 12 + vpls * 64
+                    samples.saturating_mul(sliced_bytes_per_sample())
+                        + 2 * rows * vpls * 12
+                        + vpls * 64
                 }
                 MethodKind::Brute => 0,
                 // One wavefront per thread: path state and ray buffers, a shadow ray per light.

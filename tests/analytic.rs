@@ -7,14 +7,13 @@ mod common;
 use std::f64::consts::PI;
 
 use glam::{DVec3, Vec3};
-use manylights::config::RenderSettings;
 
 #[test]
 fn point_light_over_plane_matches_closed_form() {
     let scene = common::load("analytic/point-light.toml");
     for backend in common::backends() {
         let tracer = common::tracer(backend, &scene);
-        let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+        let r = common::render(&scene, tracer.as_ref(), &common::brute());
         let (mut worst, mut checked) = (0.0f64, 0);
         for y in 0..scene.camera.height {
             for x in 0..scene.camera.width {
@@ -44,7 +43,7 @@ fn point_light_over_plane_matches_closed_form() {
 fn area_light_over_plane_matches_closed_form() {
     let scene = common::load("analytic/area-light.toml");
     let tracer = common::tracer(manylights::accel::Backend::default_available(), &scene);
-    let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let r = common::render(&scene, tracer.as_ref(), &common::brute());
     let (mean, worst, n) = common::area_light_errors(&scene, &r.image);
     eprintln!("area light: {n} pixels, mean relative error {mean:.4}, worst {worst:.4}");
     // 40,000 VPLs (about 28,600 on the lamp, the rest bounces that cannot reach the plane):
@@ -75,12 +74,12 @@ fn cornell_box_is_scale_invariant() {
         let a = common::render(
             &big,
             common::tracer(backend, &big).as_ref(),
-            &RenderSettings::default(),
+            &common::brute(),
         );
         let b = common::render(
             &tiny,
             common::tracer(backend, &tiny).as_ref(),
-            &RenderSettings::default(),
+            &common::brute(),
         );
         let e = manylights::report::ImageError::between(&b.image, &a.image, 1e-3);
         eprintln!(

@@ -231,7 +231,7 @@ fn zero_vpls() {
             ),
         ],
     );
-    assert!(load_err(&s).contains("vpl.count must be at least 1"));
+    assert!(load_err(&s).contains("vpl.count must be in [1, 50000000]"));
     // And on the command line.
     let s = scene_dir(
         "zero-vpls-cli",
@@ -253,7 +253,8 @@ fn zero_vpls() {
     }
     .apply(&mut scene)
     .unwrap_err();
-    assert!(e.to_string().contains("--vpls"));
+    // The library names what is wrong, not a flag.
+    assert!(e.to_string().contains("the VPL count must be in"), "{e}");
 }
 
 #[test]
@@ -272,7 +273,7 @@ fn camera_seeing_nothing_warns_and_writes_black() {
     );
     let scene = scene::load(&s).unwrap();
     let tracer = common::tracer(Backend::Bvh, &scene);
-    let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let r = common::render(&scene, tracer.as_ref(), &common::brute());
     assert!(r.image.pixels.iter().all(|p| *p == glam::Vec3::ZERO));
     assert!(
         r.stats
@@ -305,8 +306,11 @@ fn impossible_parameters() {
         (&["--resolution", "0x5"][..], "--resolution"),
         (&["--resolution", "big"][..], "WIDTHxHEIGHT"),
         (&["--max-depth", "0"][..], "--max-depth"),
-        (&["--backend", "optix"][..], "unknown backend"),
-        (&["--method", "magic"][..], "unknown method"),
+        (&["--backend", "optix"][..], "--backend"),
+        (
+            &["--method", "magic"][..],
+            "possible values: brute, lightcuts",
+        ),
         (
             &["--method", "sampling-recovery", "--alpha", "0"][..],
             "--alpha",
@@ -325,6 +329,20 @@ fn impossible_parameters() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    // The same ranges hold for settings built in code; the errors name the field.
+    let mut settings = RenderSettings::default();
+    settings.recovery.alpha = 0.0;
+    let e = settings.check().unwrap_err().to_string();
+    assert!(
+        e.contains("sampling-recovery: alpha must be in (0, 1), got 0"),
+        "{e}"
+    );
+    settings.recovery.alpha = f32::NAN;
+    assert!(settings.check().is_err(), "NaN is out of every range");
+    settings = RenderSettings::default();
+    settings.recovery.validation_batch = 0;
+    let e = settings.check().unwrap_err().to_string();
+    assert!(e.contains("validation_batch must be in [1, 65536]"), "{e}");
 }
 
 #[test]

@@ -19,7 +19,7 @@ fn same_image_at_one_and_two_threads() {
         for spp in [1, 4] {
             let settings = RenderSettings {
                 spp,
-                ..Default::default()
+                ..common::brute()
             };
             let images: Vec<_> = [1, 2, 3]
                 .into_iter()
@@ -61,8 +61,8 @@ fn seed_changes_the_image() {
     .apply(&mut scene)
     .unwrap();
     let tracer = common::tracer(manylights::accel::Backend::Bvh, &scene);
-    let a = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let a = common::render(&scene, tracer.as_ref(), &common::brute());
     scene.seed += 1;
-    let b = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let b = common::render(&scene, tracer.as_ref(), &common::brute());
     assert_ne!(a.image, b.image);
 }

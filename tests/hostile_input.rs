@@ -400,7 +400,7 @@ fn lights_too_bright_for_f32_are_refused_naming_the_light() {
         "{e}"
     );
     // And the renderer refuses it before any work.
-    let r = manylights::render::render_scene(&scene, tracer.as_ref(), &RenderSettings::default());
+    let r = manylights::render::render_scene(&scene, tracer.as_ref(), &common::brute());
     assert_eq!(r.map(|_| ()).unwrap_err().to_string(), e);
 }
 
@@ -441,7 +441,7 @@ fn an_emitter_facing_away_from_everything_warns_by_name() {
     let s = fixture("facing-away.toml");
     let scene = scene::load(&s).unwrap();
     let tracer = common::tracer(Backend::Bvh, &scene);
-    let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let r = common::render(&scene, tracer.as_ref(), &common::brute());
     assert!(r.image.pixels.iter().all(|p| *p == Vec3::ZERO));
     let w: Vec<_> = r
         .stats
@@ -467,7 +467,7 @@ fn an_emitter_facing_away_from_everything_warns_by_name() {
     std::fs::copy(fixture("facing-away.mtl"), d.join("facing-away.mtl")).unwrap();
     std::fs::copy(&s, d.join("scene.toml")).unwrap();
     let scene = scene::load(&d.join("scene.toml")).unwrap();
-    let r = common::render(&scene, tracer.as_ref(), &RenderSettings::default());
+    let r = common::render(&scene, tracer.as_ref(), &common::brute());
     assert!(r.image.mean().max_element() > 0.0);
     assert!(
         !r.stats.warnings.iter().any(|w| w.contains("black")),
@@ -674,7 +674,15 @@ fn compare_refuses_nan_and_mismatched_images() {
 fn method_specific_flags_on_other_methods_are_not_silent() {
     let s = quad_scene("method-flags", "");
     let slices = s.with_file_name("slices.png");
-    let (code, _, err) = render(&s, &["--debug-slices", slices.to_str().unwrap()]);
+    let (code, _, err) = render(
+        &s,
+        &[
+            "--debug-slices",
+            slices.to_str().unwrap(),
+            "--method",
+            "brute",
+        ],
+    );
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("--debug-slices") && err.contains("sampling-recovery"),

@@ -27,7 +27,7 @@ fn path(spp: u32) -> RenderSettings {
 fn brute(spp: u32) -> RenderSettings {
     RenderSettings {
         spp,
-        ..Default::default()
+        ..common::brute()
     }
 }
 

@@ -8,7 +8,6 @@ mod common;
 use glam::Vec3;
 use manylights::accel::{Backend, Hit, Ray};
 use manylights::color::luminance;
-use manylights::config::RenderSettings;
 use manylights::scene::Scene;
 
 /// Each scene: file under `scenes/`, triangles, emitter triangles (from `generate.py`).
@@ -118,7 +117,7 @@ fn brute_force_sees_light_in_every_stress_scene() {
     for (rel, _, _) in SCENES {
         let s = common::scene_at(rel, 32, 200);
         let tracer = common::tracer(Backend::default_available(), &s);
-        let r = common::render(&s, tracer.as_ref(), &RenderSettings::default());
+        let r = common::render(&s, tracer.as_ref(), &common::brute());
         assert_eq!(r.stats.nonfinite_pixels, 0, "{rel}");
         assert!(r.stats.warnings.is_empty(), "{rel}: {:?}", r.stats.warnings);
         let lum: Vec<f32> = r.image.pixels.iter().map(|&p| luminance(p)).collect();
@@ -135,7 +134,7 @@ fn brute_force_sees_light_in_every_stress_scene() {
 fn thin_wall_keeps_the_dark_side_dark() {
     let s = common::scene_at("stress/thin-wall.toml", 64, 2000);
     let tracer = common::tracer(Backend::default_available(), &s);
-    let r = common::render(&s, tracer.as_ref(), &RenderSettings::default());
+    let r = common::render(&s, tracer.as_ref(), &common::brute());
     // The camera looks along the wall (x = 275), which splits the image in halves: the lamp's
     // side (x > 275) on the left, the dark side on the right. Leave out the rows of the room's
     // floor and ceiling edges near the image's border and the two columns by the wall.

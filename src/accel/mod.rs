@@ -20,9 +20,6 @@ pub mod bvh;
 #[cfg(feature = "embree")]
 pub mod embree;
 
-use std::fmt;
-use std::str::FromStr;
-
 use glam::Vec3;
 
 use crate::error::Error;
@@ -108,8 +105,7 @@ pub trait Tracer: Send + Sync {
 }
 
 /// The ray tracing back end, chosen at run time.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Backend {
     /// Intel Embree (system library, through bindgen).
     Embree,
@@ -145,26 +141,25 @@ impl Backend {
             Backend::Bvh => "bvh",
         }
     }
-}
 
-impl fmt::Display for Backend {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+    /// What it is, for `--help`.
+    pub fn help(self) -> &'static str {
+        match self {
+            Backend::Embree => "the system's Embree 3 or 4",
+            Backend::Bvh => "the pure-Rust obvhs CWBVH",
+        }
     }
-}
 
-impl FromStr for Backend {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "embree" => Ok(Backend::Embree),
-            "bvh" | "obvhs" => Ok(Backend::Bvh),
-            _ => Err(format!(
-                "unknown backend '{s}' (expected 'embree' or 'bvh')"
-            )),
+    /// Other names it goes by.
+    pub fn aliases(self) -> &'static [&'static str] {
+        match self {
+            Backend::Embree => &[],
+            Backend::Bvh => &["obvhs"],
         }
     }
 }
+
+crate::choice::named_choice!(Backend, "back end");
 
 /// Build the tracer of `backend` over `scene`.
 ///

@@ -84,8 +84,7 @@ impl Node {
 }
 
 /// Which algorithm builds the tree.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Builder {
     /// Bottom-up greedy merging (the Lightcuts build).
     #[default]
@@ -95,6 +94,9 @@ pub enum Builder {
 }
 
 impl Builder {
+    /// Every builder.
+    pub const ALL: [Builder; 2] = [Builder::Agglomerative, Builder::TopDown];
+
     /// The name on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -102,26 +104,22 @@ impl Builder {
             Builder::TopDown => "top-down",
         }
     }
-}
 
-impl std::fmt::Display for Builder {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Builder {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "agglomerative" => Ok(Builder::Agglomerative),
-            "top-down" => Ok(Builder::TopDown),
-            _ => Err(format!(
-                "unknown light tree builder '{s}' (expected agglomerative or top-down)"
-            )),
+    /// What it is, for `--help`.
+    pub fn help(self) -> &'static str {
+        match self {
+            Builder::Agglomerative => "bottom-up greedy merging on the Lightcuts metric",
+            Builder::TopDown => "top-down binned splits",
         }
     }
+
+    /// Other names it goes by (none).
+    pub fn aliases(self) -> &'static [&'static str] {
+        &[]
+    }
 }
+
+crate::choice::named_choice!(Builder, "light tree builder");
 
 /// The light tree (a forest: one tree per VPL kind present).
 #[derive(Clone, Debug)]

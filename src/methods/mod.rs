@@ -16,9 +16,6 @@ pub mod refine;
 pub mod sampling_recovery;
 pub mod slicing;
 
-use std::fmt;
-use std::str::FromStr;
-
 use glam::Vec3;
 
 use crate::accel::Tracer;
@@ -100,8 +97,7 @@ pub trait Method {
 }
 
 /// The methods selectable on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum MethodKind {
     /// Every gather point × every VPL with visibility: the ground truth.
     Brute,
@@ -112,7 +108,6 @@ pub enum MethodKind {
     /// Matrix sampling-and-recovery (Huo et al. 2015).
     SamplingRecovery,
     /// LightSlice (Ou & Pellacini 2011).
-    #[serde(rename = "lightslice")]
     LightSlice,
     /// Matrix Row-Column Sampling (Hašan et al. 2007).
     Mrcs,
@@ -145,6 +140,31 @@ impl MethodKind {
         }
     }
 
+    /// What it is, for `--help`.
+    pub fn help(self) -> &'static str {
+        match self {
+            MethodKind::Brute => "every VPL with a shadow ray: the ground truth",
+            MethodKind::Lightcuts => "Lightcuts (Walter et al. 2005)",
+            MethodKind::MdLightcuts => {
+                "Multidimensional Lightcuts (Walter et al. 2006); use with --spp 4 or more"
+            }
+            MethodKind::SamplingRecovery => {
+                "matrix sampling-and-recovery (Huo et al. 2015), the main method"
+            }
+            MethodKind::LightSlice => "LightSlice (Ou & Pellacini 2011)",
+            MethodKind::Mrcs => "Matrix Row-Column Sampling (Hašan et al. 2007)",
+            MethodKind::Path => {
+                "a path tracer with next-event estimation, no VPLs; --spp is its quality, \
+                 --max-depth its path length"
+            }
+        }
+    }
+
+    /// Other names it goes by (none).
+    pub fn aliases(self) -> &'static [&'static str] {
+        &[]
+    }
+
     /// Whether the method groups gather points into slices (which `--debug-slices` draws).
     pub fn has_slices(self) -> bool {
         matches!(self, MethodKind::SamplingRecovery | MethodKind::LightSlice)
@@ -174,24 +194,4 @@ impl MethodKind {
     }
 }
 
-impl fmt::Display for MethodKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for MethodKind {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        MethodKind::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = MethodKind::ALL.iter().map(|m| m.name()).collect();
-                format!(
-                    "unknown method '{s}' (expected one of: {})",
-                    names.join(", ")
-                )
-            })
-    }
-}
+crate::choice::named_choice!(MethodKind, "method");

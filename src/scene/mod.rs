@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::config::Range;
 use crate::error::{Error, Result};
 
 pub use file::{load, load_limited};
@@ -184,6 +185,15 @@ pub struct CameraSettings {
 
 /// The longest light path allowed, in vertices.
 pub const MAX_DEPTH: u32 = 64;
+
+/// The allowed light-path lengths in vertices, the light's included (1 = direct light only).
+pub const DEPTHS: Range = Range::closed(1.0, MAX_DEPTH as f64);
+
+/// The allowed VPL counts.
+pub const VPL_COUNTS: Range = Range::closed(1.0, 5e7);
+
+/// The allowed image widths and heights, in pixels.
+pub const IMAGE_SIZES: Range = Range::closed(1.0, 16384.0);
 
 /// How VPLs are generated (methods.md §1).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -621,9 +631,9 @@ fn check_camera(src: &Path, c: &CameraSettings) -> Result<()> {
             c.fov_y_deg
         ));
     }
-    if c.width == 0 || c.height == 0 || c.width > 16384 || c.height > 16384 {
+    if !IMAGE_SIZES.contains(c.width as f64) || !IMAGE_SIZES.contains(c.height as f64) {
         return err(format!(
-            "resolution must be between 1×1 and 16384×16384, got {}×{}",
+            "resolution: width and height must be in {IMAGE_SIZES}, got {}×{}",
             c.width, c.height
         ));
     }
@@ -631,22 +641,19 @@ fn check_camera(src: &Path, c: &CameraSettings) -> Result<()> {
 }
 
 fn check_vpl(src: &Path, v: &VplSettings) -> Result<()> {
-    if v.count == 0 {
-        return Err(Error::scene(src, None, "vpl.count must be at least 1"));
-    }
-    if v.count > 50_000_000 {
+    if !VPL_COUNTS.contains(v.count as f64) {
         return Err(Error::scene(
             src,
             None,
-            format!("vpl.count = {} is more than the 50M we support", v.count),
+            format!("vpl.count must be in {VPL_COUNTS}, got {}", v.count),
         ));
     }
-    if v.max_depth == 0 || v.max_depth > MAX_DEPTH {
+    if !DEPTHS.contains(v.max_depth as f64) {
         return Err(Error::scene(
             src,
             None,
             format!(
-                "vpl.max_depth must be in 1..={MAX_DEPTH} (1 = direct light only), got {}",
+                "vpl.max_depth must be in {DEPTHS} (1 = direct light only), got {}",
                 v.max_depth
             ),
         ));

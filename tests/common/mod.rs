@@ -44,6 +44,14 @@ pub fn tracer(backend: Backend, scene: &Scene) -> Box<dyn Tracer> {
     accel::build(backend, scene).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The default settings with brute force, the reference, as the method.
+pub fn brute() -> RenderSettings {
+    RenderSettings {
+        method: manylights::methods::MethodKind::Brute,
+        ..Default::default()
+    }
+}
+
 /// Render with defaults and `settings`.
 pub fn render(scene: &Scene, tracer: &dyn Tracer, settings: &RenderSettings) -> Rendered {
     render_scene(scene, tracer, settings).unwrap_or_else(|e| panic!("{e}"))
