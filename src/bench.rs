@@ -362,25 +362,16 @@ pub fn run_methods(
         .map(|(_, r)| r.image.clone());
     let rows = renders
         .iter()
-        .map(|(m, r)| {
-            let skip = ["gather points", "vpls"];
-            MethodRow {
-                method: m.name().into(),
-                seconds: r
-                    .stats
-                    .phases
-                    .iter()
-                    .filter(|p| !skip.contains(&p.name.as_str()))
-                    .map(|p| p.seconds)
-                    .sum(),
-                shadow_rays_per_pixel: r.stats.shadow_rays_per_pixel.mean,
-                matrix_rays_per_pixel: r.stats.rays.matrix as f64
-                    / (r.stats.width as f64 * r.stats.height as f64).max(1.0),
-                cut_size_per_pixel: r.stats.cut_size_per_pixel.map(|c| c.mean),
-                error: reference
-                    .as_ref()
-                    .map(|b| crate::report::ImageError::between(&r.image, b, tolerance)),
-            }
+        .map(|(m, r)| MethodRow {
+            method: m.name().into(),
+            seconds: r.stats.stages.method_and_tree(),
+            shadow_rays_per_pixel: r.stats.shadow_rays_per_pixel.mean,
+            matrix_rays_per_pixel: r.stats.rays.matrix as f64
+                / (r.stats.width as f64 * r.stats.height as f64).max(1.0),
+            cut_size_per_pixel: r.stats.cut_size_per_pixel.map(|c| c.mean),
+            error: reference
+                .as_ref()
+                .map(|b| crate::report::ImageError::between(&r.image, b, tolerance)),
         })
         .collect();
     Ok(MethodBench {

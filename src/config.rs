@@ -448,12 +448,6 @@ pub struct RenderConfig {
 pub const MAX_EXPOSURE: f32 = 128.0;
 
 impl RenderConfig {
-    /// The cut-size heatmap beside the shadow-ray heatmap `heatmap`: `<stem>-cut.png`.
-    pub fn cut_heatmap(heatmap: &Path) -> PathBuf {
-        let stem = heatmap.file_stem().unwrap_or_default().to_string_lossy();
-        heatmap.with_file_name(format!("{stem}-cut.png"))
-    }
-
     /// Every file the render may write, each with the flag that names it. The cut-size
     /// heatmap is listed whatever the method, so that no other output may take its name.
     pub fn outputs(&self) -> Vec<(&'static str, &Path)> {
@@ -490,7 +484,10 @@ impl RenderConfig {
                 self.settings.method
             )));
         }
-        let cut = self.heatmap.as_deref().map(Self::cut_heatmap);
+        let cut = self
+            .heatmap
+            .as_deref()
+            .map(crate::output::cut_heatmap_beside);
         let mut outputs = self.outputs();
         if let Some(c) = &cut {
             outputs.push(("the cut-size heatmap (beside --heatmap)", c));

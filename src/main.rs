@@ -235,28 +235,13 @@ struct CrosscheckArgs {
     json: Option<PathBuf>,
 }
 
-fn with_extension(path: &Path, ext: &str) -> PathBuf {
-    path.with_extension(ext)
-}
-
 fn render(args: RenderArgs) -> Result<ExitCode> {
-    // A bad parameter is an error before anything is loaded or written.
-    let settings = args.params.settings(args.method, &args.scene)?;
-    let stem = args
-        .scene
-        .scene
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "render".into());
     let out = args
         .out
-        .unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-{}.exr", args.method)));
-    let png = if args.no_png {
-        None
-    } else {
-        Some(args.png.unwrap_or_else(|| with_extension(&out, "png")))
-    };
-    let stats = Some(args.stats.unwrap_or_else(|| with_extension(&out, "json")));
+        .unwrap_or_else(|| output::default_exr(&args.scene.scene, args.method));
+    let png = (!args.no_png).then(|| args.png.unwrap_or_else(|| output::png_beside(&out)));
+    let stats = Some(args.stats.unwrap_or_else(|| output::stats_beside(&out)));
+    let settings = args.params.settings(args.method, &args.scene)?;
     let config = RenderConfig {
         scene: args.scene.scene.clone(),
         backend: args.backend,
@@ -269,10 +254,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         heatmap: if args.no_heatmap {
             None
         } else {
-            Some(args.heatmap.unwrap_or_else(|| {
-                let stem = out.file_stem().unwrap_or_default().to_string_lossy();
-                out.with_file_name(format!("{stem}-rays.png"))
-            }))
+            Some(args.heatmap.unwrap_or_else(|| output::heatmap_beside(&out)))
         },
         exposure: args.exposure,
         debug_slices: args.debug_slices,

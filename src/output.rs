@@ -41,6 +41,39 @@ fn temporary_beside(path: &Path) -> std::io::Result<(File, PathBuf)> {
     }
 }
 
+/// Where `manylights render` writes the EXR of `scene` rendered with `method` by default:
+/// `out/<scene's file stem>-<method>.exr`.
+pub fn default_exr(scene: &Path, method: crate::methods::MethodKind) -> PathBuf {
+    let stem = scene
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "render".into());
+    PathBuf::from("out").join(format!("{stem}-{method}.exr"))
+}
+
+/// The tonemapped PNG beside the EXR `exr`: the same name with `.png`.
+pub fn png_beside(exr: &Path) -> PathBuf {
+    exr.with_extension("png")
+}
+
+/// The stats JSON beside the EXR `exr`: the same name with `.json`.
+pub fn stats_beside(exr: &Path) -> PathBuf {
+    exr.with_extension("json")
+}
+
+/// The heatmap of shadow rays per pixel beside the EXR `exr`: `<name>-rays.png`.
+pub fn heatmap_beside(exr: &Path) -> PathBuf {
+    let stem = exr.file_stem().unwrap_or_default().to_string_lossy();
+    exr.with_file_name(format!("{stem}-rays.png"))
+}
+
+/// The heatmap of cut size per pixel beside the shadow-ray heatmap `heatmap`:
+/// `<its name>-cut.png`.
+pub fn cut_heatmap_beside(heatmap: &Path) -> PathBuf {
+    let stem = heatmap.file_stem().unwrap_or_default().to_string_lossy();
+    heatmap.with_file_name(format!("{stem}-cut.png"))
+}
+
 /// Write the file `path` with `write`, atomically: `write` fills a temporary file in the same
 /// folder, which is flushed, synced and renamed over `path` only if `write` succeeded. On any
 /// error the temporary file is removed and `path` is left as it was.

@@ -1,8 +1,6 @@
 //! `run(config)`: load → accel → gather → VPLs (for methods that use them) → method → film →
 //! output.
 
-use std::time::Instant;
-
 use crate::accel::{self, Backend, Tracer};
 use crate::config::{RenderConfig, RenderSettings, thread_pool};
 use crate::error::Result;
@@ -10,12 +8,12 @@ use crate::film::Image;
 use crate::gather;
 use crate::light_tree::LightTree;
 use crate::memory::Estimate;
-use crate::methods::{Context, MethodKind};
+use crate::methods::{Context, Method, MethodKind, MethodOutput};
 use crate::output;
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
 use crate::shading::Shading;
-use crate::stats::{self, Phase, RayCounts, RayRates, RenderStats, Summary};
+use crate::stats::{self, RayCounts, RayRates, RenderStats, Stages, Summary, timed};
 use crate::vpl;
 
 /// Most gather points (pixels × samples per pixel) in one render.
@@ -37,7 +35,7 @@ pub struct Rendered {
     pub groups: Option<(Vec<u32>, Vec<u32>)>,
 }
 
-/// Render `scene` with `tracer`: gather points, VPLs, the method, the film.
+/// Render `scene` with `tracer`: gather points, VPLs, the light tree, the method, the film.
 pub fn render_scene(
     scene: &Scene,
     tracer: &dyn Tracer,
@@ -49,65 +47,22 @@ pub fn render_scene(
     let shading = Shading::new(scene, tracer);
     scene.check_radiance(shading.clamp_distance())?;
     let progress = Progress::new(settings.progress);
-    let mut phases = Vec::new();
-    let mut warnings = scene.warnings.clone();
-    if settings.method == MethodKind::MdLightcuts && settings.spp == 1 {
-        warnings.push(
-            "md-lightcuts at 1 spp: each pixel's gather tree is a single point, so the method \
-             is Lightcuts with extra work; use --spp 4 or more (or --method lightcuts)"
-                .into(),
-        );
-    }
-    let (w, h) = (scene.camera.width, scene.camera.height);
-
-    let t = Instant::now();
-    let gather = gather::generate(scene, tracer, settings.spp, scene.seed);
-    phases.push(Phase {
-        name: "gather points".into(),
-        seconds: t.elapsed().as_secs_f64(),
-    });
-    if gather.points.is_empty() {
-        warnings.push("no primary ray hit the scene: the image is black (check the camera)".into());
-    }
-
     let method = settings.method.instance(settings);
-    let t = Instant::now();
-    let vpls = if method.needs_vpls() {
-        let bar = progress.bar(scene.vpl.count as u64, "VPLs");
-        let vpls = vpl::generate_with_progress(scene, tracer, &scene.vpl, scene.seed, &|n| {
-            bar.set_position(n as u64)
-        });
-        bar.finish_and_clear();
-        vpls
-    } else {
-        vpl::VplSet::default()
-    };
-    warnings.extend(vpls.warnings.iter().cloned());
-    phases.push(Phase {
-        name: "vpls".into(),
-        seconds: t.elapsed().as_secs_f64(),
-    });
+    let mut stages = Stages::default();
 
-    if method.needs_vpls() {
-        // d_min clamps VPL contributions only.
-        warnings.extend(shading.warning());
-    }
-    let tree = if method.needs_tree() {
-        let t = Instant::now();
-        let tree = LightTree::build(
-            &vpls.vpls,
-            settings.cuts.tree,
-            vpl::extent(&vpls.vpls),
-            scene.seed,
-        );
-        phases.push(Phase {
-            name: "light tree".into(),
-            seconds: t.elapsed().as_secs_f64(),
-        });
-        Some(tree)
-    } else {
-        None
-    };
+    let gather = timed(&mut stages.gather_points, || {
+        gather::generate(scene, tracer, settings.spp, scene.seed)
+    });
+    let vpls = timed(&mut stages.vpls, || match method.needs_vpls() {
+        true => generate_vpls(scene, tracer, &progress),
+        false => vpl::VplSet::default(),
+    });
+    let tree = timed(&mut stages.light_tree, || {
+        let c = vpl::extent(&vpls.vpls);
+        method
+            .needs_tree()
+            .then(|| LightTree::build(&vpls.vpls, settings.cuts.tree, c, scene.seed))
+    });
     let ctx = Context {
         scene,
         tracer,
@@ -118,81 +73,169 @@ pub fn render_scene(
         seed: scene.seed,
         progress: &progress,
     };
-    let t = Instant::now();
-    let out = method.render(&ctx)?;
-    let method_seconds = t.elapsed().as_secs_f64();
-    phases.extend(out.phases.iter().map(|(name, seconds)| Phase {
-        name: name.clone(),
-        seconds: *seconds,
-    }));
+    let out = timed(&mut stages.method, || method.render(&ctx))?;
 
-    let mut image = Image::from_gather(w, h, &gather, &out.radiance);
-    let (nonfinite, first) = image.sanitize();
-    if let Some((x, y)) = first {
+    let film = Film::develop(scene, &gather, &out);
+    let warnings = warnings(
+        scene,
+        settings,
+        &gather,
+        &vpls,
+        &shading,
+        method.as_ref(),
+        &film,
+    );
+    let stats = RenderStats::of(
+        scene, tracer, settings, &gather, &vpls, stages, out, &film, warnings,
+    );
+    Ok(Rendered {
+        image: film.image,
+        stats,
+        shadow_rays_per_pixel: film.shadow_rays,
+        cut_size_per_pixel: film.cut_size,
+        groups: film.groups,
+    })
+}
+
+/// The VPLs, with a progress bar.
+fn generate_vpls(scene: &Scene, tracer: &dyn Tracer, progress: &Progress) -> vpl::VplSet {
+    let bar = progress.bar(scene.vpl.count as u64, "VPLs");
+    let vpls = vpl::generate_with_progress(scene, tracer, &scene.vpl, scene.seed, &|n| {
+        bar.set_position(n as u64)
+    });
+    bar.finish_and_clear();
+    vpls
+}
+
+/// What a method's per-gather-point output becomes per pixel.
+struct Film {
+    /// The image, non-finite pixels written black.
+    image: Image,
+    /// Non-finite pixels, and the first of them.
+    nonfinite: (usize, Option<(u32, u32)>),
+    /// Shadow rays per pixel.
+    shadow_rays: Vec<u64>,
+    /// Cut size per pixel, for cut methods.
+    cut_size: Option<Vec<u64>>,
+    /// Each pixel's slice (of its first gather point) and the flagged slices.
+    groups: Option<(Vec<u32>, Vec<u32>)>,
+}
+
+impl Film {
+    fn develop(scene: &Scene, gather: &gather::GatherPoints, out: &MethodOutput) -> Self {
+        let (w, h) = (scene.camera.width, scene.camera.height);
+        let mut image = Image::from_gather(w, h, gather, &out.radiance);
+        let nonfinite = image.sanitize();
+        let cut_size =
+            (!out.cut_size.is_empty()).then(|| Image::per_pixel_sum(w, h, gather, &out.cut_size));
+        let groups = (!out.point_labels.is_empty()).then(|| {
+            let mut per_pixel = vec![u32::MAX; w as usize * h as usize];
+            for (gp, &label) in gather.points.iter().zip(&out.point_labels).rev() {
+                per_pixel[gp.pixel as usize] = label;
+            }
+            (per_pixel, out.flagged_labels.clone())
+        });
+        Self {
+            image,
+            nonfinite,
+            shadow_rays: Image::per_pixel_sum(w, h, gather, &out.shadow_rays),
+            cut_size,
+            groups,
+        }
+    }
+}
+
+/// Everything worth telling the user about a render, the scene's own warnings first.
+fn warnings(
+    scene: &Scene,
+    settings: &RenderSettings,
+    gather: &gather::GatherPoints,
+    vpls: &vpl::VplSet,
+    shading: &Shading,
+    method: &dyn Method,
+    film: &Film,
+) -> Vec<String> {
+    let mut warnings = scene.warnings.clone();
+    if settings.method == MethodKind::MdLightcuts && settings.spp == 1 {
+        warnings.push(
+            "md-lightcuts at 1 spp: each pixel's gather tree is a single point, so the method \
+             is Lightcuts with extra work; use --spp 4 or more (or --method lightcuts)"
+                .into(),
+        );
+    }
+    if gather.points.is_empty() {
+        warnings.push("no primary ray hit the scene: the image is black (check the camera)".into());
+    }
+    warnings.extend(vpls.warnings.iter().cloned());
+    if method.needs_vpls() {
+        // d_min clamps VPL contributions only.
+        warnings.extend(shading.warning());
+    }
+    if let (n, Some((x, y))) = film.nonfinite {
         warnings.push(format!(
-            "{nonfinite} pixel(s) were not finite and are written black (first at x = {x}, y = {y})"
+            "{n} pixel(s) were not finite and are written black (first at x = {x}, y = {y})"
         ));
     }
-    if !gather.points.is_empty() && image.pixels.iter().all(|p| *p == glam::Vec3::ZERO) {
+    if !gather.points.is_empty() && film.image.pixels.iter().all(|p| *p == glam::Vec3::ZERO) {
         warnings.push(scene.black_image_warning());
     }
-    let per_pixel = Image::per_pixel_sum(w, h, &gather, &out.shadow_rays);
-    let cut_per_pixel =
-        (!out.cut_size.is_empty()).then(|| Image::per_pixel_sum(w, h, &gather, &out.cut_size));
-    let groups = (!out.point_labels.is_empty()).then(|| {
-        let mut per_pixel = vec![u32::MAX; w as usize * h as usize];
-        for (gp, &label) in gather.points.iter().zip(&out.point_labels).rev() {
-            per_pixel[gp.pixel as usize] = label;
+    warnings
+}
+
+impl RenderStats {
+    /// The stats of a render of `scene` on `tracer` with `settings`.
+    #[allow(clippy::too_many_arguments)]
+    fn of(
+        scene: &Scene,
+        tracer: &dyn Tracer,
+        settings: &RenderSettings,
+        gather: &gather::GatherPoints,
+        vpls: &vpl::VplSet,
+        stages: Stages,
+        out: MethodOutput,
+        film: &Film,
+        warnings: Vec<String>,
+    ) -> Self {
+        let shadow: u64 = film.shadow_rays.iter().sum();
+        let rate = |n: u64, s: f64| if s > 0.0 { n as f64 / s } else { 0.0 };
+        let summary = |v: &[u64]| Summary::of(&v.iter().map(|&c| c as f64).collect::<Vec<_>>());
+        RenderStats {
+            scene: scene.source.display().to_string(),
+            method: settings.method.name().into(),
+            backend: tracer.backend().name().into(),
+            threads: rayon::current_num_threads(),
+            seed: scene.seed,
+            width: scene.camera.width,
+            height: scene.camera.height,
+            spp: settings.spp,
+            gather_points: gather.points.len(),
+            triangles: scene.triangles.len(),
+            vpls: vpls.vpls.len(),
+            emitter_vpls: vpls.emitter_count,
+            indirect_vpls: vpls.indirect_count,
+            vpl_paths: vpls.paths,
+            total_seconds: stages.total(),
+            rays_per_second: RayRates {
+                primary: rate(gather.primary_rays, stages.gather_points),
+                vpl_path: rate(vpls.rays, stages.vpls),
+                shadow: rate(shadow, stages.method),
+            },
+            stages,
+            method_phases: out.phases,
+            rays: RayCounts {
+                primary: gather.primary_rays,
+                vpl_path: vpls.rays,
+                shadow,
+                matrix: out.matrix_rays,
+            },
+            shadow_rays_per_pixel: summary(&film.shadow_rays),
+            cut_size_per_pixel: film.cut_size.as_deref().map(summary),
+            peak_memory_bytes: stats::peak_memory_bytes(),
+            nonfinite_pixels: film.nonfinite.0,
+            warnings,
+            diagnostics: out.diagnostics,
         }
-        (per_pixel, out.flagged_labels.clone())
-    });
-    let shadow: u64 = per_pixel.iter().sum();
-    let per_pixel_f: Vec<f64> = per_pixel.iter().map(|&c| c as f64).collect();
-    let rate = |n: u64, s: f64| if s > 0.0 { n as f64 / s } else { 0.0 };
-    let stats = RenderStats {
-        scene: scene.source.display().to_string(),
-        method: method.name().into(),
-        backend: tracer.backend().name().into(),
-        threads: rayon::current_num_threads(),
-        seed: scene.seed,
-        width: w,
-        height: h,
-        spp: settings.spp,
-        gather_points: gather.points.len(),
-        triangles: scene.triangles.len(),
-        vpls: vpls.vpls.len(),
-        emitter_vpls: vpls.emitter_count,
-        indirect_vpls: vpls.indirect_count,
-        vpl_paths: vpls.paths,
-        total_seconds: phases.iter().map(|p| p.seconds).sum(),
-        rays_per_second: RayRates {
-            primary: rate(gather.primary_rays, phases[0].seconds),
-            vpl_path: rate(vpls.rays, phases[1].seconds),
-            shadow: rate(shadow, method_seconds),
-        },
-        phases,
-        rays: RayCounts {
-            primary: gather.primary_rays,
-            vpl_path: vpls.rays,
-            shadow,
-            matrix: out.matrix_rays,
-        },
-        shadow_rays_per_pixel: Summary::of(&per_pixel_f),
-        cut_size_per_pixel: cut_per_pixel
-            .as_ref()
-            .map(|c| Summary::of(&c.iter().map(|&v| v as f64).collect::<Vec<_>>())),
-        peak_memory_bytes: stats::peak_memory_bytes(),
-        nonfinite_pixels: nonfinite,
-        warnings,
-        diagnostics: out.diagnostics,
-    };
-    Ok(Rendered {
-        image,
-        stats,
-        shadow_rays_per_pixel: per_pixel,
-        cut_size_per_pixel: cut_per_pixel,
-        groups,
-    })
+    }
 }
 
 /// The checks of a render that need neither work nor a tracer: the settings, the number of
@@ -222,45 +265,42 @@ pub fn run(config: &RenderConfig) -> Result<Rendered> {
     config.check()?;
     let pool = thread_pool(config.threads)?;
     pool.install(|| {
-        let t = Instant::now();
-        let mut scene = scene::load_limited(&config.scene, config.settings.max_memory)?;
-        config.overrides.apply(&mut scene)?;
-        check_before_work(&scene, Some(config.backend), &config.settings)?;
-        let load = Phase {
-            name: "load".into(),
-            seconds: t.elapsed().as_secs_f64(),
-        };
-
-        let t = Instant::now();
-        let tracer = accel::build(config.backend, &scene)?;
-        let build = Phase {
-            name: "accel build".into(),
-            seconds: t.elapsed().as_secs_f64(),
-        };
-
+        let mut load = 0.0;
+        let scene = timed(&mut load, || -> Result<Scene> {
+            let mut scene = scene::load_limited(&config.scene, config.settings.max_memory)?;
+            config.overrides.apply(&mut scene)?;
+            check_before_work(&scene, Some(config.backend), &config.settings)?;
+            Ok(scene)
+        })?;
+        let mut build = 0.0;
+        let tracer = timed(&mut build, || accel::build(config.backend, &scene))?;
         let mut rendered = render_scene(&scene, tracer.as_ref(), &config.settings)?;
-        rendered.stats.total_seconds += load.seconds + build.seconds;
-        rendered.stats.phases.splice(0..0, [load, build]);
-
-        output::write_exr(&config.out, &rendered.image)?;
-        if let Some(png) = &config.png {
-            output::write_png(png, &rendered.image, config.exposure)?;
-        }
-        if let Some(path) = &config.heatmap {
-            let (w, h) = (rendered.image.width, rendered.image.height);
-            output::write_heatmap(path, w, h, &rendered.shadow_rays_per_pixel, None)?;
-            if let Some(cuts) = &rendered.cut_size_per_pixel {
-                let cut = RenderConfig::cut_heatmap(path);
-                output::write_heatmap(&cut, w, h, cuts, None)?;
-            }
-        }
-        if let (Some(path), Some((labels, flagged))) = (&config.debug_slices, &rendered.groups) {
-            let (w, h) = (rendered.image.width, rendered.image.height);
-            output::write_png_rgb8(path, w, h, &output::group_colours(labels, flagged))?;
-        }
-        if let Some(path) = &config.stats {
-            output::write_json(path, &rendered.stats)?;
-        }
+        let stats = &mut rendered.stats;
+        (stats.stages.load, stats.stages.accel_build) = (load, build);
+        stats.total_seconds = stats.stages.total();
+        write_outputs(config, &rendered)?;
         Ok(rendered)
     })
+}
+
+/// Write every output `config` names.
+fn write_outputs(config: &RenderConfig, r: &Rendered) -> Result<()> {
+    let (w, h) = (r.image.width, r.image.height);
+    output::write_exr(&config.out, &r.image)?;
+    if let Some(png) = &config.png {
+        output::write_png(png, &r.image, config.exposure)?;
+    }
+    if let Some(path) = &config.heatmap {
+        output::write_heatmap(path, w, h, &r.shadow_rays_per_pixel, None)?;
+        if let Some(cuts) = &r.cut_size_per_pixel {
+            output::write_heatmap(&output::cut_heatmap_beside(path), w, h, cuts, None)?;
+        }
+    }
+    if let (Some(path), Some((labels, flagged))) = (&config.debug_slices, &r.groups) {
+        output::write_png_rgb8(path, w, h, &output::group_colours(labels, flagged))?;
+    }
+    if let Some(path) = &config.stats {
+        output::write_json(path, &r.stats)?;
+    }
+    Ok(())
 }

@@ -33,13 +33,63 @@ impl Summary {
     }
 }
 
-/// A named phase and its wall-clock time.
+/// A named step of a method and its wall-clock time.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Phase {
     /// Name.
-    pub name: String,
+    pub name: &'static str,
     /// Seconds.
     pub seconds: f64,
+}
+
+impl Phase {
+    /// The step `name`, which took `seconds`.
+    pub fn new(name: &'static str, seconds: f64) -> Self {
+        Self { name, seconds }
+    }
+}
+
+/// Wall-clock seconds of the pipeline's stages, in order.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Stages {
+    /// Reading the scene files.
+    pub load: f64,
+    /// Building the tracer.
+    pub accel_build: f64,
+    /// Primary rays and gather points.
+    pub gather_points: f64,
+    /// Light paths and VPLs.
+    pub vpls: f64,
+    /// The light tree, for the methods that use one.
+    pub light_tree: f64,
+    /// The method itself (its own steps are [`RenderStats::method_phases`]).
+    pub method: f64,
+}
+
+impl Stages {
+    /// All of them.
+    pub fn total(&self) -> f64 {
+        self.load
+            + self.accel_build
+            + self.gather_points
+            + self.vpls
+            + self.light_tree
+            + self.method
+    }
+
+    /// What the method costs on top of the gather points and VPLs that every method shares:
+    /// its light tree and itself.
+    pub fn method_and_tree(&self) -> f64 {
+        self.light_tree + self.method
+    }
+}
+
+/// Run `f`, adding its wall-clock seconds to `seconds`.
+pub fn timed<T>(seconds: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = std::time::Instant::now();
+    let out = f();
+    *seconds += t.elapsed().as_secs_f64();
+    out
 }
 
 /// Rays traced, per category.
@@ -98,9 +148,12 @@ pub struct RenderStats {
     pub indirect_vpls: usize,
     /// Light paths traced.
     pub vpl_paths: usize,
-    /// Phases in order.
-    pub phases: Vec<Phase>,
-    /// Total wall-clock seconds.
+    /// Seconds of each stage of the pipeline.
+    pub stages: Stages,
+    /// The method's own steps, in order (their seconds add up to `stages.method`, less the
+    /// method's bookkeeping).
+    pub method_phases: Vec<Phase>,
+    /// Total wall-clock seconds (of every stage).
     pub total_seconds: f64,
     /// Rays per category.
     pub rays: RayCounts,
@@ -116,19 +169,8 @@ pub struct RenderStats {
     pub nonfinite_pixels: usize,
     /// Warnings raised on the way.
     pub warnings: Vec<String>,
-    /// Method-specific diagnostics.
-    pub diagnostics: serde_json::Value,
-}
-
-impl RenderStats {
-    /// Seconds of the phase called `name` (0 if absent).
-    pub fn phase_seconds(&self, name: &str) -> f64 {
-        self.phases
-            .iter()
-            .filter(|p| p.name == name)
-            .map(|p| p.seconds)
-            .sum()
-    }
+    /// What the method reports about its own work.
+    pub diagnostics: crate::methods::Diagnostics,
 }
 
 /// Peak resident set size of this process in bytes (Linux `VmHWM`), if available.

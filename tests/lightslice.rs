@@ -6,7 +6,7 @@ mod common;
 use common::CountingTracer;
 use manylights::accel::Backend;
 use manylights::config::{LightSliceParams, RenderSettings};
-use manylights::methods::MethodKind;
+use manylights::methods::{Diagnostics, MethodKind};
 use manylights::render::Rendered;
 use manylights::report::ImageError;
 use manylights::scene::Scene;
@@ -33,6 +33,14 @@ fn render(
     r
 }
 
+/// The slices a LightSlice render made.
+fn slices(r: &Rendered) -> usize {
+    match &r.stats.diagnostics {
+        Diagnostics::LightSlice(d) => d.slices,
+        d => panic!("not LightSlice's diagnostics: {d:?}"),
+    }
+}
+
 #[test]
 fn one_cluster_per_vpl_in_every_slice_is_brute_force() {
     // Every VPL its own cluster in every slice: each is its own representative with weight 1,
@@ -53,18 +61,17 @@ fn one_cluster_per_vpl_in_every_slice_is_brute_force() {
         e.relative_mse
     );
     assert!(e.relative_mse <= 1e-10, "{e:?}");
-    let d = &ls.stats.diagnostics;
-    let slices = d["per_slice"].as_array().unwrap();
+    let Diagnostics::LightSlice(d) = &ls.stats.diagnostics else {
+        panic!("LightSlice reports LightSlice diagnostics")
+    };
+    let slices = &d.per_slice;
     assert!(slices.len() <= 40 && slices.len() >= 20, "{}", slices.len());
     let mut seeds = 0;
     for slice in slices {
-        assert_eq!(slice["clusters"].as_u64().unwrap() as usize, ls.stats.vpls);
+        assert_eq!(slice.clusters, ls.stats.vpls);
         // A seed row's rays are brute force's at its pixel (one gather point per pixel).
-        let pixel = slice["seed_pixel"].as_u64().unwrap() as usize;
-        assert_eq!(
-            slice["seed_rays"].as_u64().unwrap(),
-            brute.shadow_rays_per_pixel[pixel]
-        );
+        let pixel = slice.seed_pixel as usize;
+        assert_eq!(slice.seed_rays, brute.shadow_rays_per_pixel[pixel]);
         seeds += brute.shadow_rays_per_pixel[pixel];
     }
     assert_eq!(ls.stats.rays.matrix, seeds);
@@ -106,12 +113,12 @@ fn default_settings_on_the_cornell_box() {
         ls.stats.shadow_rays_per_pixel.mean,
         ls.stats.rays.matrix as f64 / pixels,
         brute.stats.shadow_rays_per_pixel.mean,
-        ls.stats.diagnostics["slices"]
+        slices(ls)
     );
     assert!(e.relative_mse <= 1e-4, "{e:?}");
     assert_eq!(ls.stats.nonfinite_pixels, 0);
     assert!(ls.image.pixels.iter().all(|p| p.is_finite()));
-    let slices = ls.stats.diagnostics["slices"].as_u64().unwrap();
+    let slices = slices(ls);
     assert!((200..=300).contains(&slices), "{slices} slices");
     // The same EXR at one and two threads.
     let dir = common::temp_dir("lightslice-threads");

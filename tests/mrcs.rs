@@ -6,7 +6,7 @@ mod common;
 use common::CountingTracer;
 use manylights::accel::Backend;
 use manylights::config::{MrcsParams, RenderSettings};
-use manylights::methods::MethodKind;
+use manylights::methods::{Diagnostics, MethodKind};
 use manylights::render::Rendered;
 use manylights::report::ImageError;
 use manylights::scene::Scene;
@@ -47,15 +47,12 @@ fn one_cluster_per_vpl_is_brute_force() {
         e.relative_mse
     );
     assert!(e.relative_mse <= 1e-10, "{e:?}");
-    let d = &m.stats.diagnostics;
-    assert_eq!(d["clusters"].as_u64().unwrap() as usize, m.stats.vpls);
+    let Diagnostics::Mrcs(d) = &m.stats.diagnostics else {
+        panic!("MRCS reports MRCS diagnostics")
+    };
+    assert_eq!(d.clusters, m.stats.vpls);
     // The matrix rays are brute force's rays at the rows (one gather point per pixel).
-    let rows: Vec<usize> = d["row_pixels"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p.as_u64().unwrap() as usize)
-        .collect();
+    let rows: Vec<usize> = d.row_pixels.iter().map(|&p| p as usize).collect();
     assert_eq!(rows.len(), 100);
     let at_rows: u64 = rows.iter().map(|&p| brute.shadow_rays_per_pixel[p]).sum();
     assert_eq!(m.stats.rays.matrix, at_rows);

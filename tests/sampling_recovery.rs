@@ -9,7 +9,7 @@
 mod common;
 
 use manylights::config::RenderSettings;
-use manylights::methods::MethodKind;
+use manylights::methods::{Diagnostics, MethodKind};
 use manylights::render::Rendered;
 use manylights::report::ImageError;
 use manylights::scene::Scene;
@@ -55,11 +55,13 @@ fn beats_lightcuts_on_the_cornell_box_with_a_fraction_of_the_rays() {
     );
     assert!(rays <= 0.2 * cut, "{rays} rays/pixel for a cut of {cut}");
     // Diagnostics are there and make sense.
-    let d = &sr.stats.diagnostics;
-    let slices = d["slices"].as_u64().unwrap();
-    assert_eq!(d["per_slice"].as_array().unwrap().len() as u64, slices);
+    let Diagnostics::SamplingRecovery(d) = &sr.stats.diagnostics else {
+        panic!("sampling-recovery reports its diagnostics")
+    };
+    let slices = d.slices;
+    assert_eq!(d.per_slice.len(), slices);
     assert!(slices >= 60, "{slices}");
-    let fraction = d["mean_sampled_fraction"].as_f64().unwrap();
+    let fraction = d.mean_sampled_fraction;
     assert!(fraction > 0.05 && fraction < 0.3, "{fraction}");
 }
 

@@ -12,10 +12,11 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::accel::Ray;
 use crate::error::Result;
 use crate::shading;
+use crate::stats::Phase;
 
 /// The brute-force gather.
 pub struct BruteForce;
@@ -32,8 +33,8 @@ struct Scratch {
 }
 
 impl Method for BruteForce {
-    fn name(&self) -> &'static str {
-        "brute"
+    fn kind(&self) -> MethodKind {
+        MethodKind::Brute
     }
 
     fn render(&self, ctx: &Context) -> Result<MethodOutput> {
@@ -59,8 +60,8 @@ impl Method for BruteForce {
             cut_size: Vec::new(),
             point_labels: Vec::new(),
             flagged_labels: Vec::new(),
-            phases: vec![("gather".into(), start.elapsed().as_secs_f64())],
-            diagnostics: serde_json::Value::Null,
+            phases: vec![Phase::new("gather", start.elapsed().as_secs_f64())],
+            diagnostics: Diagnostics::None,
         })
     }
 }

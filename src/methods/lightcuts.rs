@@ -22,7 +22,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::refine::{BoundedCut, Estimate, Ranked};
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::config::CutParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
@@ -30,6 +30,7 @@ use crate::light_tree::LightTree;
 use crate::light_tree::bounds::Receiver;
 use crate::scene::Material;
 use crate::shading::{shadow_ray, unshadowed};
+use crate::stats::Phase;
 
 /// The Lightcuts gather.
 pub struct Lightcuts {
@@ -128,9 +129,34 @@ pub(crate) fn cut_point(
     }
 }
 
+/// What a cut method reports: its parameters and how many cuts hit the cap.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct CutReport {
+    /// ε.
+    pub epsilon: f32,
+    /// The cut cap.
+    pub max_cut: usize,
+    /// The light tree's builder.
+    pub light_tree: crate::light_tree::Builder,
+    /// Cuts that reached the cap before every bound was within ε.
+    pub capped_cuts: usize,
+}
+
+impl CutReport {
+    /// The report of cuts of `sizes` made with `params`.
+    pub fn new(params: &CutParams, sizes: impl Iterator<Item = u32>) -> Self {
+        Self {
+            epsilon: params.epsilon,
+            max_cut: params.max_cut,
+            light_tree: params.tree,
+            capped_cuts: sizes.filter(|&s| s as usize >= params.max_cut).count(),
+        }
+    }
+}
+
 impl Method for Lightcuts {
-    fn name(&self) -> &'static str {
-        "lightcuts"
+    fn kind(&self) -> MethodKind {
+        MethodKind::Lightcuts
     }
 
     fn needs_tree(&self) -> bool {
@@ -156,13 +182,11 @@ impl Method for Lightcuts {
             .collect();
         bar.finish_and_clear();
         let mut out = MethodOutput {
-            phases: vec![("cuts".into(), start.elapsed().as_secs_f64())],
-            diagnostics: serde_json::json!({
-                "epsilon": self.params.epsilon,
-                "max_cut": self.params.max_cut,
-                "light_tree": self.params.tree,
-                "capped_cuts": cuts.iter().filter(|c| c.size as usize >= self.params.max_cut).count(),
-            }),
+            phases: vec![Phase::new("cuts", start.elapsed().as_secs_f64())],
+            diagnostics: Diagnostics::Cuts(CutReport::new(
+                &self.params,
+                cuts.iter().map(|c| c.size),
+            )),
             ..Default::default()
         };
         for c in cuts {

@@ -49,12 +49,13 @@ use super::column_clustering::{
     self, Clustering, Columns, Split, representatives, sample_clusters, split_clusters,
 };
 use super::slicing::{self, RowKey};
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::color::luminance;
 use crate::config::LightSliceParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
 use crate::rng::{Domain, Rng};
+use crate::stats::Phase;
 use crate::vpl::Vpl;
 
 /// The method.
@@ -64,7 +65,7 @@ pub struct LightSlice {
 }
 
 /// What one slice reports.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct SliceReport {
     /// Gather points.
     pub points: usize,
@@ -129,9 +130,28 @@ pub fn nearest_slices(
         .collect()
 }
 
+/// What LightSlice reports.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    /// The parameters.
+    pub params: LightSliceParams,
+    /// Slices.
+    pub slices: usize,
+    /// Gather points of the largest slice.
+    pub largest_slice: usize,
+    /// Shadow rays of the seed rows.
+    pub matrix_rays: u64,
+    /// Clusters of the global clustering.
+    pub global_clusters: usize,
+    /// Mean clusters per slice after the local refinement.
+    pub mean_clusters: f64,
+    /// Every slice.
+    pub per_slice: Vec<SliceReport>,
+}
+
 impl Method for LightSlice {
-    fn name(&self) -> &'static str {
-        "lightslice"
+    fn kind(&self) -> MethodKind {
+        MethodKind::LightSlice
     }
 
     fn render(&self, ctx: &Context) -> Result<MethodOutput> {
@@ -264,21 +284,21 @@ impl Method for LightSlice {
         // Slices run in parallel: share their wall time out by the steps' thread-seconds.
         let busy = (refine + shade).max(1e-12);
         out.phases = vec![
-            ("slicing".into(), slicing_seconds),
-            ("seed rows".into(), seed_seconds),
-            ("global clustering".into(), global_seconds),
-            ("local clustering".into(), wall * refine / busy),
-            ("shading".into(), wall * shade / busy),
+            Phase::new("slicing", slicing_seconds),
+            Phase::new("seed rows", seed_seconds),
+            Phase::new("global clustering", global_seconds),
+            Phase::new("local clustering", wall * refine / busy),
+            Phase::new("shading", wall * shade / busy),
         ];
         let n = reports.len().max(1) as f64;
-        out.diagnostics = serde_json::json!({
-            "params": p,
-            "slices": reports.len(),
-            "largest_slice": reports.iter().map(|r| r.points).max().unwrap_or(0),
-            "matrix_rays": out.matrix_rays,
-            "global_clusters": global.len(),
-            "mean_clusters": reports.iter().map(|r| r.clusters as f64).sum::<f64>() / n,
-            "per_slice": reports,
+        out.diagnostics = Diagnostics::LightSlice(Report {
+            params: *p,
+            slices: reports.len(),
+            largest_slice: reports.iter().map(|r| r.points).max().unwrap_or(0),
+            matrix_rays: out.matrix_rays,
+            global_clusters: global.len(),
+            mean_clusters: reports.iter().map(|r| r.clusters as f64).sum::<f64>() / n,
+            per_slice: reports,
         });
         Ok(out)
     }

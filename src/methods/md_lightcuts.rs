@@ -23,8 +23,9 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::lightcuts::CutReport;
 use super::refine::{BoundedCut, Estimate, Ranked};
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::config::CutParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
@@ -33,6 +34,7 @@ use crate::light_tree::cone::Cone;
 use crate::light_tree::{LightTree, NONE};
 use crate::rng::{Domain, Rng};
 use crate::shading::{brdf_peak, shadow_ray, unshadowed};
+use crate::stats::Phase;
 use crate::vpl::VplKind;
 
 /// The Multidimensional Lightcuts gather.
@@ -247,8 +249,8 @@ fn cut_pixel(
 }
 
 impl Method for MdLightcuts {
-    fn name(&self) -> &'static str {
-        "md-lightcuts"
+    fn kind(&self) -> MethodKind {
+        MethodKind::MdLightcuts
     }
 
     fn needs_tree(&self) -> bool {
@@ -285,13 +287,11 @@ impl Method for MdLightcuts {
             cut_size: vec![0; points.len()],
             point_labels: Vec::new(),
             flagged_labels: Vec::new(),
-            phases: vec![("cuts".into(), start.elapsed().as_secs_f64())],
-            diagnostics: serde_json::json!({
-                "epsilon": self.params.epsilon,
-                "max_cut": self.params.max_cut,
-                "light_tree": self.params.tree,
-                "capped_cuts": cuts.iter().filter(|c| c.size as usize >= self.params.max_cut).count(),
-            }),
+            phases: vec![Phase::new("cuts", start.elapsed().as_secs_f64())],
+            diagnostics: Diagnostics::Cuts(CutReport::new(
+                &self.params,
+                cuts.iter().map(|c| c.size),
+            )),
         };
         for (r, c) in runs.iter().zip(cuts) {
             // The pixel's value, spread over its points in proportion to their weights.

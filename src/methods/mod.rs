@@ -26,6 +26,7 @@ use crate::light_tree::LightTree;
 use crate::progress::Progress;
 use crate::scene::Scene;
 use crate::shading::Shading;
+use crate::stats::Phase;
 use crate::vpl::Vpl;
 
 /// What a method reads.
@@ -74,16 +75,46 @@ pub struct MethodOutput {
     pub point_labels: Vec<u32>,
     /// Groups flagged as failed (and repaired).
     pub flagged_labels: Vec<u32>,
-    /// Named phases and their wall-clock seconds, in order.
-    pub phases: Vec<(String, f64)>,
-    /// Method-specific diagnostics for the stats JSON.
-    pub diagnostics: serde_json::Value,
+    /// The method's steps and their wall-clock seconds, in order.
+    pub phases: Vec<Phase>,
+    /// What the method reports about its own work.
+    pub diagnostics: Diagnostics,
+}
+
+/// What a method reports about its own work, for the stats JSON (each method's own struct,
+/// written as that struct's fields).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+#[serde(untagged)]
+pub enum Diagnostics {
+    /// Nothing to report (brute force).
+    #[default]
+    None,
+    /// Lightcuts and Multidimensional Lightcuts.
+    Cuts(lightcuts::CutReport),
+    /// Matrix sampling-and-recovery.
+    SamplingRecovery(sampling_recovery::Report),
+    /// LightSlice.
+    LightSlice(lightslice::Report),
+    /// Matrix Row-Column Sampling.
+    Mrcs(mrcs::Report),
+    /// The path tracer.
+    Path(path_tracer::Report),
+}
+
+impl Diagnostics {
+    /// Slices flagged as failed (and repaired), for the methods that check their slices.
+    pub fn failed_slices(&self) -> Option<usize> {
+        match self {
+            Diagnostics::SamplingRecovery(r) => Some(r.failed_slices),
+            _ => None,
+        }
+    }
 }
 
 /// A gathering method.
 pub trait Method {
-    /// Name, as on the command line.
-    fn name(&self) -> &'static str;
+    /// Which method it is.
+    fn kind(&self) -> MethodKind;
     /// Whether [`Context::tree`] must be built.
     fn needs_tree(&self) -> bool {
         false

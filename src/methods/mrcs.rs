@@ -45,12 +45,13 @@ use rayon::prelude::*;
 use super::column_clustering::{
     self, Clustering, Columns, Split, representatives, sample_clusters, split_clusters,
 };
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::color::luminance;
 use crate::config::MrcsParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
 use crate::rng::{Domain, Rng};
+use crate::stats::Phase;
 use crate::vpl::Vpl;
 
 /// The method.
@@ -93,9 +94,30 @@ pub fn stratified_rows(points: &[GatherPoint], width: u32, rows: usize, rng: &mu
         .collect()
 }
 
+/// What MRCS reports.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Report {
+    /// The parameters.
+    pub params: MrcsParams,
+    /// Rows traced fully.
+    pub rows: usize,
+    /// The rows' pixels.
+    pub row_pixels: Vec<u32>,
+    /// Shadow rays of the rows.
+    pub matrix_rays: u64,
+    /// Clusters.
+    pub clusters: usize,
+    /// Clusters made by the sampling-based clustering (the rest by splitting).
+    pub sampled_clusters: usize,
+    /// VPLs zero at every traced row.
+    pub zero_columns: usize,
+    /// VPLs in the largest cluster.
+    pub largest_cluster: usize,
+}
+
 impl Method for Mrcs {
-    fn name(&self) -> &'static str {
-        "mrcs"
+    fn kind(&self) -> MethodKind {
+        MethodKind::Mrcs
     }
 
     fn render(&self, ctx: &Context) -> Result<MethodOutput> {
@@ -195,19 +217,19 @@ impl Method for Mrcs {
             matrix_rays,
             cut_size: vec![clustering.len() as u32; points.len()],
             phases: vec![
-                ("rows".into(), rows_seconds),
-                ("clustering".into(), clustering_seconds),
-                ("shading".into(), shading_seconds),
+                Phase::new("rows", rows_seconds),
+                Phase::new("clustering", clustering_seconds),
+                Phase::new("shading", shading_seconds),
             ],
-            diagnostics: serde_json::json!({
-                "params": p,
-                "rows": rows.len(),
-                "row_pixels": rows.iter().map(|&i| points[i as usize].pixel).collect::<Vec<_>>(),
-                "matrix_rays": matrix_rays,
-                "clusters": clustering.len(),
-                "sampled_clusters": sampled,
-                "zero_columns": zero_columns,
-                "largest_cluster": sizes.iter().max().copied().unwrap_or(0),
+            diagnostics: Diagnostics::Mrcs(Report {
+                params: *p,
+                rows: rows.len(),
+                row_pixels: rows.iter().map(|&i| points[i as usize].pixel).collect(),
+                matrix_rays,
+                clusters: clustering.len(),
+                sampled_clusters: sampled,
+                zero_columns,
+                largest_cluster: sizes.iter().max().copied().unwrap_or(0),
             }),
             ..Default::default()
         })

@@ -52,7 +52,7 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use super::{Context, Method, MethodOutput};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::accel::{Hit, Ray};
 use crate::color::luminance;
 use crate::error::Result;
@@ -61,6 +61,7 @@ use crate::offset::{spawn_ray, surface_point};
 use crate::rng::{Domain, Rng};
 use crate::scene::{Material, Scene};
 use crate::shading::{brdf, direction_to, shadow_ray, unshadowed};
+use crate::stats::Phase;
 use crate::vpl::{self, Vpl};
 use crate::warp::sample_cosine;
 
@@ -253,9 +254,31 @@ struct Scratch {
     hits: Vec<Hit>,
 }
 
+/// What the path tracer reports.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Report {
+    /// The path length: next-event estimation at the gather point and up to `max_depth − 1`
+    /// further vertices.
+    pub max_depth: usize,
+    /// Continuation rays traced.
+    pub bounce_rays: u64,
+    /// Of those, per gather point.
+    pub bounce_rays_per_gather_point: f64,
+    /// Paths reaching each vertex (the gather point first).
+    pub paths_reaching_vertex: Vec<u64>,
+    /// Continuation rays traced from each vertex.
+    pub bounce_rays_from_vertex: Vec<u64>,
+    /// Continuation rays that hit an emitter (MIS-weighted).
+    pub emitter_hits: u64,
+    /// Point and directional lights, one shadow ray each per vertex.
+    pub exact_lights: usize,
+    /// Emitter triangles sampled by power.
+    pub emitter_triangles: usize,
+}
+
 impl Method for PathTracer {
-    fn name(&self) -> &'static str {
-        "path"
+    fn kind(&self) -> MethodKind {
+        MethodKind::Path
     }
 
     fn needs_vpls(&self) -> bool {
@@ -306,16 +329,16 @@ impl Method for PathTracer {
             emitter_hits += w.emitter_hits;
         }
         let bounce_rays: u64 = bounces.iter().sum();
-        out.phases = vec![("path tracing".into(), start.elapsed().as_secs_f64())];
-        out.diagnostics = serde_json::json!({
-            "max_depth": max_depth,
-            "bounce_rays": bounce_rays,
-            "bounce_rays_per_gather_point": bounce_rays as f64 / points.len().max(1) as f64,
-            "paths_reaching_vertex": vertices,
-            "bounce_rays_from_vertex": bounces,
-            "emitter_hits": emitter_hits,
-            "exact_lights": lights.exact.len(),
-            "emitter_triangles": scene.emitters.len(),
+        out.phases = vec![Phase::new("path tracing", start.elapsed().as_secs_f64())];
+        out.diagnostics = Diagnostics::Path(Report {
+            max_depth,
+            bounce_rays,
+            bounce_rays_per_gather_point: bounce_rays as f64 / points.len().max(1) as f64,
+            paths_reaching_vertex: vertices,
+            bounce_rays_from_vertex: bounces,
+            emitter_hits,
+            exact_lights: lights.exact.len(),
+            emitter_triangles: scene.emitters.len(),
         });
         Ok(out)
     }

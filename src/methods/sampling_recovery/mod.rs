@@ -55,10 +55,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use self::matrix::{Entry, Reduced};
-use super::{Context, Method, MethodOutput, slicing};
+use super::{Context, Diagnostics, Method, MethodKind, MethodOutput, slicing};
 use crate::config::RecoveryParams;
 use crate::error::Result;
 use crate::rng::{Domain, Rng};
+use crate::stats::Phase;
 
 /// The method.
 pub struct SamplingRecovery {
@@ -67,7 +68,7 @@ pub struct SamplingRecovery {
 }
 
 /// What one slice reports.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct SliceReport {
     /// Gather points.
     pub rows: usize,
@@ -99,6 +100,47 @@ pub struct SliceReport {
     pub held_out_error_recovery: f64,
 }
 
+/// What the method reports: its parameters, summaries over the slices, and every slice.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    /// The parameters.
+    pub params: RecoveryParams,
+    /// Slices.
+    pub slices: usize,
+    /// Slices flagged as failed (and repaired).
+    pub failed_slices: usize,
+    /// Mean columns per slice.
+    pub mean_cut: f64,
+    /// Mean traced share of the non-zero entries.
+    pub mean_sampled_fraction: f64,
+    /// Mean estimated rank.
+    pub mean_rank: f64,
+    /// Mean separation iterations.
+    pub mean_iterations: f64,
+    /// Slices shaded from the recovered matrix.
+    pub recovered_slices: usize,
+    /// Every slice.
+    pub per_slice: Vec<SliceReport>,
+}
+
+impl Report {
+    fn new(params: RecoveryParams, per_slice: Vec<SliceReport>) -> Self {
+        let n = per_slice.len().max(1) as f64;
+        let mean = |f: fn(&SliceReport) -> f64| per_slice.iter().map(f).sum::<f64>() / n;
+        Self {
+            params,
+            slices: per_slice.len(),
+            failed_slices: per_slice.iter().filter(|r| r.failed).count(),
+            mean_cut: mean(|r| r.cut as f64),
+            mean_sampled_fraction: mean(|r| r.sampled_fraction),
+            mean_rank: mean(|r| r.rank as f64),
+            mean_iterations: mean(|r| r.iterations as f64),
+            recovered_slices: per_slice.iter().filter(|r| r.recovery_used).count(),
+            per_slice,
+        }
+    }
+}
+
 /// Per-slice seconds of each step (summed over slices, so thread-seconds).
 #[derive(Clone, Copy, Debug, Default)]
 struct StepTimes([f64; 7]);
@@ -122,8 +164,8 @@ struct SliceResult {
 }
 
 impl Method for SamplingRecovery {
-    fn name(&self) -> &'static str {
-        "sampling-recovery"
+    fn kind(&self) -> MethodKind {
+        MethodKind::SamplingRecovery
     }
 
     fn needs_tree(&self) -> bool {
@@ -179,22 +221,11 @@ impl Method for SamplingRecovery {
         }
         // Slices run in parallel: share the wall time out by each step's thread-seconds.
         let busy: f64 = times.0.iter().sum::<f64>().max(1e-12);
-        out.phases.push(("slicing".into(), slicing_seconds));
+        out.phases.push(Phase::new("slicing", slicing_seconds));
         for (name, t) in STEPS.iter().zip(times.0) {
-            out.phases.push(((*name).into(), wall * t / busy));
+            out.phases.push(Phase::new(name, wall * t / busy));
         }
-        let n = reports.len().max(1) as f64;
-        out.diagnostics = serde_json::json!({
-            "params": self.params,
-            "slices": reports.len(),
-            "failed_slices": reports.iter().filter(|r| r.failed).count(),
-            "mean_cut": reports.iter().map(|r| r.cut as f64).sum::<f64>() / n,
-            "mean_sampled_fraction": reports.iter().map(|r| r.sampled_fraction).sum::<f64>() / n,
-            "mean_rank": reports.iter().map(|r| r.rank as f64).sum::<f64>() / n,
-            "mean_iterations": reports.iter().map(|r| r.iterations as f64).sum::<f64>() / n,
-            "recovered_slices": reports.iter().filter(|r| r.recovery_used).count(),
-            "per_slice": reports,
-        });
+        out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
         Ok(out)
     }
 }
