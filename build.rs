@@ -10,17 +10,67 @@
 //!
 //! Emits `cfg(embree3)` or `cfg(embree4)`, `cfg(embree_instance_array)` when the headers were
 //! configured with instance arrays (Embree 4), the link flags, and
-//! `$OUT_DIR/embree_bindings.rs`. Without the feature it does nothing, so
+//! `$OUT_DIR/embree_bindings.rs`. Without the feature it does only the next step, so
 //! `cargo build --no-default-features` needs neither Embree nor libclang.
+//!
+//! Always: `MANYLIGHTS_SOURCE_HASH`, the SHA-256 of the renderer's code (every file under
+//! `src/`, `build.rs`, `Cargo.toml` and `Cargo.lock`, each with its path), compiled in with
+//! `env!`; `manylights evaluate` puts it in the key of its cached reference images, so that a
+//! reference rendered by other code is never reused.
 
 fn main() {
     println!("cargo::rerun-if-changed=build.rs");
+    source_hash::run();
     println!("cargo::rustc-check-cfg=cfg(embree3)");
     println!("cargo::rustc-check-cfg=cfg(embree4)");
     println!("cargo::rustc-check-cfg=cfg(embree_instance_array)");
     // Build scripts see the package's features as cfg flags, like the crate itself.
     #[cfg(feature = "embree")]
     embree::run();
+}
+
+mod source_hash {
+    use sha2::{Digest, Sha256};
+    use std::path::{Path, PathBuf};
+
+    /// Every regular file under `dir`, recursively, in sorted order.
+    fn files(dir: &Path, out: &mut Vec<PathBuf>) {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+            .unwrap_or_else(|e| panic!("cannot list {}: {e}", dir.display()))
+            .map(|e| e.expect("a directory entry").path())
+            .collect();
+        entries.sort();
+        for path in entries {
+            if path.is_dir() {
+                files(&path, out);
+            } else if path.is_file() {
+                out.push(path);
+            }
+        }
+    }
+
+    pub fn run() {
+        // A directory: cargo reruns this script when any file under it changes.
+        println!("cargo::rerun-if-changed=src");
+        println!("cargo::rerun-if-changed=Cargo.toml");
+        println!("cargo::rerun-if-changed=Cargo.lock");
+        let mut paths = Vec::new();
+        files(Path::new("src"), &mut paths);
+        paths.extend(["build.rs", "Cargo.toml", "Cargo.lock"].map(PathBuf::from));
+        let mut hash = Sha256::new();
+        for path in &paths {
+            let bytes = std::fs::read(path)
+                .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+            // Path and length first, so that moving bytes between files changes the hash.
+            let name = path.to_string_lossy().replace('\\', "/");
+            hash.update((name.len() as u64).to_le_bytes());
+            hash.update(name.as_bytes());
+            hash.update((bytes.len() as u64).to_le_bytes());
+            hash.update(&bytes);
+        }
+        let hex: String = hash.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        println!("cargo::rustc-env=MANYLIGHTS_SOURCE_HASH={hex}");
+    }
 }
 
 #[cfg(feature = "embree")]
