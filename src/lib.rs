@@ -14,7 +14,9 @@
 //!    [`report`]: error metrics against a reference.
 //!
 //! [`render::run`] strings these together, after [`memory`] has estimated what the render
-//! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them.
+//! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them;
+//! [`evaluate`] runs suites of scenes × methods × quality ladders against cached references
+//! and reports speed against accuracy.
 //! Around them: [`error`], [`rng`] (seeded streams), [`config`] (settings), [`progress`],
 //! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
@@ -43,3 +45,4 @@ pub mod memory;
 pub mod render;
 pub mod verify;
 pub mod bench;
+pub mod evaluate;

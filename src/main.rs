@@ -34,6 +34,42 @@ enum Command {
     /// Measure speed; prints a table and writes JSON.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run a suite of scenes × methods × quality ladders against cached brute-force (and
+    /// path-traced) references; write CSV, JSON, charts, the equal-quality and stability
+    /// tables, a side-by-side figure and index.html.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(Args)]
+struct EvaluateArgs {
+    /// The suite file (TOML; its format is documented in src/evaluate/mod.rs), such as
+    /// suites/default.toml, suites/quick.toml or suites/stress.toml.
+    suite: PathBuf,
+    /// Output folder [default: out/evaluate/<suite>, or out/evaluate/<suite>-quick with
+    /// --quick]. Runs already in its runs.csv (same scene, method, rung and reference key)
+    /// are not run again.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Folder of the cached reference images [default: <out>/cache]. Share one between
+    /// output folders to render each reference once.
+    #[arg(long)]
+    cache: Option<PathBuf>,
+    /// Run a reduced suite: each ladder cut to its first, last and default rungs, every
+    /// scene's resolution ÷ 4 per side (at least 16), VPLs ÷ 4 (at least 256), truth spp ÷ 4
+    /// (at least 16).
+    #[arg(long)]
+    quick: bool,
+    /// Ray tracing back end of every render.
+    #[arg(long, default_value_t = Backend::default_available())]
+    backend: Backend,
+    /// Worker threads [default: one per core].
+    #[arg(long)]
+    threads: Option<usize>,
+    #[arg(long, value_parser = memory::parse_size, help = max_memory_help())]
+    max_memory: Option<u64>,
+    /// Hide the progress bar and the line per run.
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 #[derive(Args)]
@@ -541,6 +577,42 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
     })
 }
 
+fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
+    let stem = args
+        .suite
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "suite".into());
+    let out = args.out.unwrap_or_else(|| {
+        PathBuf::from("out/evaluate").join(if args.quick {
+            format!("{stem}-quick")
+        } else {
+            stem
+        })
+    });
+    let options = manylights::evaluate::Options {
+        suite: args.suite,
+        out: out.clone(),
+        cache: args.cache,
+        quick: args.quick,
+        backend: args.backend,
+        progress: !args.quiet,
+        max_memory: args.max_memory.unwrap_or_else(memory::default_limit),
+    };
+    let pool = config::thread_pool(args.threads)?;
+    let evaluation = pool.install(|| manylights::evaluate::run(&options))?;
+    let failed = evaluation.runs.iter().filter(|r| !r.ok()).count();
+    for n in &evaluation.notes {
+        eprintln!("note: {n}");
+    }
+    println!(
+        "{} runs ({failed} failed); wrote {}",
+        evaluation.runs.len(),
+        out.join("index.html").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
     if args.threads.is_empty() || args.repeats == 0 || args.shadow_per_point == 0 {
         bail!("--threads, --repeats and --shadow-per-point must be non-empty and positive");
@@ -591,6 +663,7 @@ fn main() -> ExitCode {
         Command::Compare(a) => compare(a),
         Command::Bench(BenchCommand::Tracers(a)) => bench_tracers(a),
         Command::Bench(BenchCommand::Methods(a)) => bench_methods(a),
+        Command::Evaluate(a) => evaluate(a),
     };
     match result {
         Ok(code) => code,

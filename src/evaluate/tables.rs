@@ -1,0 +1,256 @@
+//! The equal-quality table and the stability table, computed once and written as Markdown
+//! (and, by [`super::html`], as HTML).
+
+use super::frontier::{AtTarget, Point, speedup};
+use super::runs::{FAIL_ERROR, FAIL_SHARE, Run};
+
+/// The equal-quality table of one scene against one reference.
+#[derive(Clone, Debug)]
+pub struct EqualQuality {
+    /// Scene name.
+    pub scene: String,
+    /// `brute` or `truth`.
+    pub reference: &'static str,
+    /// Method names (columns).
+    pub methods: Vec<String>,
+    /// The main method's column, if it is among them.
+    pub main: Option<usize>,
+    /// Per target error, each method's time.
+    pub rows: Vec<(f64, Vec<AtTarget>)>,
+}
+
+/// The (seconds, error) points of `method` on `scene` against `reference`.
+pub fn time_points(runs: &[Run], scene: &str, method: &str, reference: &str) -> Vec<Point> {
+    runs.iter()
+        .filter(|r| r.scene == scene && r.method == method && r.ok())
+        .filter_map(|r| {
+            r.relmse(reference).map(|error| Point {
+                cost: r.seconds,
+                error,
+            })
+        })
+        .collect()
+}
+
+impl EqualQuality {
+    /// The table of `scene` against `reference` for `methods` at `targets`.
+    pub fn new(
+        runs: &[Run],
+        scene: &str,
+        reference: &'static str,
+        methods: &[String],
+        main: &str,
+        targets: &[f64],
+    ) -> Self {
+        let rows = targets
+            .iter()
+            .map(|&t| {
+                let cells = methods
+                    .iter()
+                    .map(|m| AtTarget::of(&time_points(runs, scene, m, reference), t))
+                    .collect();
+                (t, cells)
+            })
+            .collect();
+        EqualQuality {
+            scene: scene.into(),
+            reference,
+            methods: methods.to_vec(),
+            main: methods.iter().position(|m| m == main),
+            rows,
+        }
+    }
+
+    /// A cell's text: the time, and the main method's speedup over this method.
+    pub fn cell(&self, row: usize, column: usize) -> String {
+        let (_, cells) = &self.rows[row];
+        let time = cells[column].cell("s");
+        match self.main {
+            Some(m) if m != column => match speedup(cells[m], cells[column]) {
+                Some(s) => format!("{time} ({s})"),
+                None => time,
+            },
+            _ => time,
+        }
+    }
+
+    /// The reference's name in a heading.
+    pub fn reference_name(&self) -> &'static str {
+        match self.reference {
+            "truth" => "against the path-traced truth",
+            _ => "against brute force",
+        }
+    }
+
+    /// As Markdown.
+    pub fn markdown(&self, main: &str) -> String {
+        let mut s = format!("### {} — {}\n\n", self.scene, self.reference_name());
+        s += "| target relative MSE |";
+        for m in &self.methods {
+            s += &format!(" {m} |");
+        }
+        s += "\n|---|";
+        s += &"---|".repeat(self.methods.len());
+        s += "\n";
+        for (i, (t, _)) in self.rows.iter().enumerate() {
+            s += &format!("| {t:.0e} |");
+            for j in 0..self.methods.len() {
+                s += &format!(" {} |", self.cell(i, j));
+            }
+            s += "\n";
+        }
+        if self.main.is_some() {
+            s += &format!(
+                "\nSeconds at the target, interpolated log–log on each method's Pareto frontier \
+                 (never extrapolated: `≤` where the cheapest rung is already below the target, \
+                 `not reached` where no rung reaches it); in brackets {main}'s speedup over the \
+                 method.\n"
+            );
+        }
+        s
+    }
+}
+
+/// One cell of the stability table.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Verdict {
+    /// The method has no default rung in the suite, or did not run on the scene.
+    NoDefault,
+    /// The run at the default setting failed.
+    RunFailed(String),
+    /// The share of pixels off by more than 20 % against brute force; fails above 1 %.
+    Share(f64),
+}
+
+impl Verdict {
+    /// Whether the method fails the scene.
+    pub fn fails(&self) -> bool {
+        match self {
+            Verdict::NoDefault => false,
+            Verdict::RunFailed(_) => true,
+            Verdict::Share(s) => *s > FAIL_SHARE,
+        }
+    }
+
+    /// The cell's text (Markdown marks a failure with **FAIL**).
+    pub fn text(&self, markdown: bool) -> String {
+        let fail = if markdown { "**FAIL** " } else { "FAIL " };
+        match self {
+            Verdict::NoDefault => "–".into(),
+            Verdict::RunFailed(_) => format!("{fail}run failed"),
+            Verdict::Share(s) if self.fails() => format!("{fail}{:.2} %", 100.0 * s),
+            Verdict::Share(s) => format!("{:.2} %", 100.0 * s),
+        }
+    }
+}
+
+/// Per scene and method, the verdict at the method's default rung.
+#[derive(Clone, Debug)]
+pub struct Stability {
+    /// Method names (columns).
+    pub methods: Vec<String>,
+    /// Scene name and one verdict per method.
+    pub rows: Vec<(String, Vec<Verdict>)>,
+}
+
+impl Stability {
+    /// The table of `runs` over `scenes` and `methods`.
+    pub fn new(runs: &[Run], scenes: &[String], methods: &[String]) -> Self {
+        let rows = scenes
+            .iter()
+            .map(|s| {
+                let cells = methods
+                    .iter()
+                    .map(|m| {
+                        match runs
+                            .iter()
+                            .find(|r| &r.scene == s && &r.method == m && r.default_rung)
+                        {
+                            None => Verdict::NoDefault,
+                            Some(r) if !r.ok() => Verdict::RunFailed(r.status.clone()),
+                            Some(r) => r.off20_brute.map_or(Verdict::NoDefault, Verdict::Share),
+                        }
+                    })
+                    .collect();
+                (s.clone(), cells)
+            })
+            .collect();
+        Stability {
+            methods: methods.to_vec(),
+            rows,
+        }
+    }
+
+    /// As Markdown.
+    pub fn markdown(&self) -> String {
+        let mut s = format!(
+            "Share of pixels off by more than {:.0} % (relative luminance, against brute force) \
+             at each method's default setting; a method **FAIL**s a scene above {:.0} %. `–`: \
+             no default rung in the suite.\n\n| scene |",
+            100.0 * FAIL_ERROR,
+            100.0 * FAIL_SHARE
+        );
+        for m in &self.methods {
+            s += &format!(" {m} |");
+        }
+        s += "\n|---|";
+        s += &"---|".repeat(self.methods.len());
+        s += "\n";
+        for (scene, cells) in &self.rows {
+            s += &format!("| {scene} |");
+            for c in cells {
+                s += &format!(" {} |", c.text(true));
+            }
+            s += "\n";
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(method: &str, seconds: f64, error: f64, default_rung: bool) -> Run {
+        Run {
+            scene: "s".into(),
+            method: method.into(),
+            status: "ok".into(),
+            seconds,
+            relmse_brute: Some(error),
+            off20_brute: Some(error),
+            default_rung,
+            ..Run::default()
+        }
+    }
+
+    #[test]
+    fn the_table_reads_times_and_speedups_off_the_frontiers() {
+        let runs = vec![
+            run("main", 1.0, 1e-2, false),
+            run("main", 2.0, 1e-4, true),
+            run("other", 4.0, 1e-2, true),
+            run("other", 8.0, 1e-3, false),
+        ];
+        let methods = vec!["main".to_string(), "other".to_string()];
+        let t = EqualQuality::new(&runs, "s", "brute", &methods, "main", &[1e-2, 1e-3, 1e-4]);
+        assert_eq!(t.cell(0, 0), "1.00 s");
+        assert_eq!(t.cell(0, 1), "4.00 s (4.00×)");
+        assert_eq!(t.cell(2, 1), "not reached");
+        assert_eq!(t.cell(1, 1), "8.00 s (5.66×)");
+        let md = t.markdown("main");
+        assert!(
+            md.contains("| 1e-3 |") && md.contains("not reached"),
+            "{md}"
+        );
+        let s = Stability::new(&runs, &["s".into()], &methods);
+        assert_eq!(
+            s.rows[0].1,
+            vec![Verdict::Share(1e-4), Verdict::Share(1e-2)]
+        );
+        assert!(!s.rows[0].1[1].fails(), "exactly 1 % is not more than 1 %");
+        let failing = vec![run("main", 1.0, 0.05, true)];
+        let s = Stability::new(&failing, &["s".into()], &["main".into()]);
+        assert!(s.markdown().contains("**FAIL** 5.00 %"));
+    }
+}
