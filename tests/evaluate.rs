@@ -1,0 +1,434 @@
+//! `manylights evaluate`: the quick suite end to end (CSV rows, charts as PNG and SVG, the
+//! HTML's images, resuming with cached references), a failing scene among good ones, and the
+//! reference cache's key.
+
+use std::path::{Path, PathBuf};
+
+use manylights::accel::Backend;
+use manylights::evaluate::cache::{self, Key, Reference, ReferenceInfo, ReferenceKind};
+use manylights::evaluate::suite::Suite;
+use manylights::evaluate::{self, Options};
+use manylights::film::Image;
+use manylights::scene;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("manylights-evaluate-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn options(suite: &Path, out: &Path) -> Options {
+    Options {
+        suite: suite.to_path_buf(),
+        out: out.to_path_buf(),
+        cache: None,
+        quick: false,
+        backend: Backend::default_available(),
+        progress: false,
+        max_memory: manylights::memory::default_limit(),
+    }
+}
+
+/// A PNG that decodes, with its size.
+fn decode_png(path: &Path) -> (u32, u32) {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut reader = png::Decoder::new(file)
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader
+        .next_frame(&mut buf)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    (info.width, info.height)
+}
+
+/// A small check that `text` is XML with an `<svg>` root: after the prolog the first element
+/// is `svg`, every tag closes in order, and nothing follows the root.
+fn check_svg(path: &Path) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut stack: Vec<String> = Vec::new();
+    let mut rest = text.as_str();
+    let mut root = None;
+    let mut closed_root = false;
+    while let Some(start) = rest.find('<') {
+        assert!(
+            !closed_root || rest[..start].trim().is_empty(),
+            "{}: text after the root",
+            path.display()
+        );
+        rest = &rest[start..];
+        let end = rest
+            .find('>')
+            .unwrap_or_else(|| panic!("{}: unclosed tag", path.display()));
+        let tag = &rest[1..end];
+        rest = &rest[end + 1..];
+        if tag.starts_with('?') || tag.starts_with('!') {
+            continue;
+        }
+        if let Some(name) = tag.strip_prefix('/') {
+            let open = stack
+                .pop()
+                .unwrap_or_else(|| panic!("{}: stray </{name}>", path.display()));
+            assert_eq!(open, name.trim(), "{}: mismatched tags", path.display());
+            if stack.is_empty() {
+                closed_root = true;
+            }
+            continue;
+        }
+        let name = tag
+            .split(|c: char| c.is_whitespace() || c == '/')
+            .next()
+            .unwrap()
+            .to_string();
+        assert!(!closed_root, "{}: a second root", path.display());
+        root.get_or_insert(name.clone());
+        if !tag.ends_with('/') {
+            stack.push(name);
+        }
+    }
+    assert_eq!(root.as_deref(), Some("svg"), "{}: root", path.display());
+    assert!(
+        stack.is_empty() && closed_root,
+        "{}: unclosed {stack:?}",
+        path.display()
+    );
+}
+
+/// Every `src="…"` and local `href="…"` of the page.
+fn page_links(html: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for attr in ["src=\"", "href=\""] {
+        for (i, _) in html.match_indices(attr) {
+            let rest = &html[i + attr.len()..];
+            out.push(rest[..rest.find('"').unwrap()].to_string());
+        }
+    }
+    out
+}
+
+fn files_with_extension(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(files_with_extension(&p, ext));
+        } else if p.extension().is_some_and(|x| x == ext) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn the_quick_suite_runs_end_to_end_and_resumes() {
+    let suite_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/quick.toml");
+    let out = temp_dir("quick");
+    let suite = Suite::load(&suite_path).unwrap();
+    let evaluation = evaluate::run(&options(&suite_path, &out)).unwrap();
+
+    // One row per scene × method × rung, each ok.
+    let expected: usize = suite
+        .scenes
+        .iter()
+        .map(|s| suite.methods_of(s).map(|m| m.rungs.len()).sum::<usize>())
+        .sum();
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + expected, "{csv}");
+    let (rows, bad) = evaluate::runs::from_csv(&csv);
+    assert_eq!(bad, 0);
+    assert_eq!(rows, evaluation.runs);
+    for s in &suite.scenes {
+        for m in suite.methods_of(s) {
+            for r in &m.rungs {
+                let n = rows
+                    .iter()
+                    .filter(|x| {
+                        x.scene == s.name && x.method == m.kind.name() && x.label == r.label
+                    })
+                    .count();
+                assert_eq!(n, 1, "{} {} {}", s.name, m.kind, r.label);
+            }
+        }
+    }
+    for r in &rows {
+        assert!(r.ok(), "{r:?}");
+        assert!(r.seconds > 0.0 && r.rays_mean > 0.0, "{r:?}");
+        assert!(r.relmse_brute.is_some() && r.off20_brute.is_some(), "{r:?}");
+        if r.method == "brute" {
+            assert_eq!(r.relmse_brute, Some(0.0), "brute force against itself");
+        }
+        if r.method == "sampling-recovery" {
+            assert!(r.failed_slices.is_some(), "{r:?}");
+        }
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("runs.json")).unwrap()).unwrap();
+    assert_eq!(json["runs"].as_array().unwrap().len(), expected);
+
+    // Every chart is a valid PNG and SVG; each scene has its time and rays charts.
+    let pngs = files_with_extension(&out.join("charts"), "png");
+    let svgs = files_with_extension(&out.join("charts"), "svg");
+    assert!(pngs.len() >= 2 * suite.scenes.len(), "{pngs:?}");
+    assert_eq!(pngs.len(), svgs.len());
+    for p in &pngs {
+        assert_eq!(decode_png(p), evaluate::charts::SIZE);
+    }
+    for s in &svgs {
+        check_svg(s);
+    }
+    for p in files_with_extension(&out.join("fig"), "png") {
+        decode_png(&p);
+    }
+
+    // The page names every chart and figure image, and every file it names exists.
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    let links = page_links(&html);
+    for link in &links {
+        assert!(
+            out.join(link).is_file(),
+            "index.html names {link}, which is missing"
+        );
+    }
+    for p in pngs
+        .iter()
+        .chain(&svgs)
+        .chain(&files_with_extension(&out.join("fig"), "png"))
+    {
+        let rel = p.strip_prefix(&out).unwrap().to_string_lossy().into_owned();
+        assert!(links.contains(&rel), "index.html does not show {rel}");
+    }
+    for s in &suite.scenes {
+        assert!(html.contains(&format!("<h2>{}</h2>", s.name)));
+    }
+    let md = std::fs::read_to_string(out.join("equal-quality.md")).unwrap();
+    assert!(md.contains("| target relative MSE |"), "{md}");
+    assert!(
+        std::fs::read_to_string(out.join("stability.md"))
+            .unwrap()
+            .contains("| scene |")
+    );
+
+    // Run again: every run is found in the CSV and every reference in the cache.
+    let again = evaluate::run(&options(&suite_path, &out)).unwrap();
+    assert_eq!(again.runs, evaluation.runs);
+    assert!(
+        again.references.iter().all(|r| r.info.cached),
+        "{:?}",
+        again.references
+    );
+    assert!(evaluation.references.iter().all(|r| !r.info.cached));
+
+    // Interrupted after the first few runs: the rest are run, the first are kept.
+    let rows_before = evaluate::runs::to_csv(&evaluation.runs[..3]);
+    std::fs::write(out.join("runs.csv"), rows_before).unwrap();
+    let resumed = evaluate::run(&options(&suite_path, &out)).unwrap();
+    assert_eq!(resumed.runs.len(), expected);
+    assert_eq!(resumed.runs[..3], evaluation.runs[..3]);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_failing_scene_is_reported_and_the_rest_go_on() {
+    let dir = temp_dir("failing");
+    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box/cornell-box.toml");
+    let suite = dir.join("suite.toml");
+    std::fs::write(
+        &suite,
+        format!(
+            "[[scene]]\npath = \"missing.toml\"\n[[scene]]\npath = {:?}\nresolution = [16, 16]\nvpls = 300\n\
+             [[method]]\nname = \"lightcuts\"\nladder = [{{ epsilon = 0.05 }}, {{}}]\n",
+            cornell.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let e = evaluate::run(&options(&suite, &out)).unwrap();
+    assert_eq!(e.runs.len(), 4);
+    assert!(
+        e.runs[..2]
+            .iter()
+            .all(|r| !r.ok() && r.status.contains("missing.toml")),
+        "{:?}",
+        e.runs
+    );
+    assert!(e.runs[2..].iter().all(|r| r.ok()), "{:?}", e.runs);
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(html.contains("class=\"fail\""));
+    let stability = std::fs::read_to_string(out.join("stability.md")).unwrap();
+    assert!(stability.contains("**FAIL** run failed"), "{stability}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A copy of the Cornell box (scene, OBJs, MTL) in its own folder.
+fn cornell_copy(dir: &Path) -> PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box");
+    for f in [
+        "cornell-box.toml",
+        "room.obj",
+        "blocks.obj",
+        "cornell-box.mtl",
+    ] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    dir.join("cornell-box.toml")
+}
+
+fn key_of(
+    path: &Path,
+    code: &str,
+    spp: u32,
+    backend: Backend,
+    edit: impl Fn(&mut scene::Scene),
+) -> Key {
+    let mut s = scene::load(path).unwrap();
+    edit(&mut s);
+    cache::key(code, path, &s, spp, backend, ReferenceKind::Brute).unwrap()
+}
+
+#[test]
+fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
+    let dir = temp_dir("key");
+    let path = cornell_copy(&dir);
+    let base = key_of(&path, "code", 1, Backend::Bvh, |_| {});
+    assert_eq!(
+        base,
+        key_of(&path, "code", 1, Backend::Bvh, |_| {}),
+        "deterministic"
+    );
+    assert!(base.text.contains("file room.obj") && base.text.contains("file cornell-box.mtl"));
+
+    // The renderer's code.
+    assert_ne!(
+        base.hex,
+        key_of(&path, "other code", 1, Backend::Bvh, |_| {}).hex
+    );
+    // Every setting that changes the image.
+    let changed = [
+        key_of(&path, "code", 2, Backend::Bvh, |_| {}),
+        key_of(&path, "code", 1, Backend::Embree, |_| {}),
+        key_of(&path, "code", 1, Backend::Bvh, |s| s.camera.width += 1),
+        key_of(&path, "code", 1, Backend::Bvh, |s| s.vpl.count += 1),
+        key_of(&path, "code", 1, Backend::Bvh, |s| s.vpl.max_depth += 1),
+        key_of(&path, "code", 1, Backend::Bvh, |s| s.seed += 1),
+        key_of(&path, "code", 1, Backend::Bvh, |s| {
+            s.vpl.clamp_distance = Some(7.0)
+        }),
+    ];
+    for k in &changed {
+        assert_ne!(k.hex, base.hex, "{}", k.text);
+    }
+    let truth = {
+        let s = scene::load(&path).unwrap();
+        cache::key(
+            "code",
+            &path,
+            &s,
+            1,
+            Backend::Bvh,
+            ReferenceKind::Truth { spp: 64 },
+        )
+        .unwrap()
+    };
+    assert_ne!(truth.hex, base.hex);
+
+    // One byte of a mesh, of its MTL, of the scene file (a comment: the loaded scene is the
+    // same, the key still changes).
+    for file in ["room.obj", "cornell-box.mtl", "cornell-box.toml"] {
+        let p = dir.join(file);
+        let bytes = std::fs::read(&p).unwrap();
+        let mut edited = bytes.clone();
+        edited.extend_from_slice(b"\n# x\n");
+        std::fs::write(&p, &edited).unwrap();
+        assert_ne!(
+            key_of(&path, "code", 1, Backend::Bvh, |_| {}).hex,
+            base.hex,
+            "{file}"
+        );
+        std::fs::write(&p, &bytes).unwrap();
+        assert_eq!(
+            key_of(&path, "code", 1, Backend::Bvh, |_| {}).hex,
+            base.hex,
+            "{file}"
+        );
+    }
+
+    // The cache: rendered once, reused while the key is the same.
+    let cache_dir = dir.join("cache");
+    let renders = std::cell::Cell::new(0);
+    let render = || {
+        renders.set(renders.get() + 1);
+        let mut image = Image::new(2, 2);
+        image.pixels[1] = glam::Vec3::new(0.25, 0.5, 1.0);
+        Ok(Reference {
+            image,
+            info: ReferenceInfo {
+                kind: "brute".into(),
+                ..ReferenceInfo::default()
+            },
+        })
+    };
+    let first = cache::obtain(&cache_dir, &base, (2, 2), render).unwrap();
+    assert!(!first.info.cached);
+    let second = cache::obtain(&cache_dir, &base, (2, 2), render).unwrap();
+    assert_eq!(renders.get(), 1, "the cached reference is reused");
+    assert!(second.info.cached);
+    assert_eq!(second.image, first.image);
+    assert!(
+        std::fs::read_to_string(cache_dir.join(format!("{}.key.txt", base.hex)))
+            .unwrap()
+            .contains("code code")
+    );
+    // Another key renders again; so does a cached image of the wrong size.
+    cache::obtain(&cache_dir, &changed[0], (2, 2), render).unwrap();
+    assert_eq!(renders.get(), 2);
+    cache::obtain(&cache_dir, &base, (3, 2), render).unwrap_or_else(|_| unreachable!());
+    assert_eq!(renders.get(), 3);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_shipped_suites_load() {
+    for name in ["default", "quick", "stress"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("suites/{name}.toml"));
+        let suite = Suite::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for s in &suite.scenes {
+            assert!(
+                s.path.is_file() || s.path.ends_with("dragons.toml"),
+                "{}",
+                s.path.display()
+            );
+        }
+    }
+    // The stress suite runs every method on every stress scene.
+    let stress =
+        Suite::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/stress.toml")).unwrap();
+    let mut scenes: Vec<String> =
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/stress"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+            .collect();
+    scenes.sort();
+    let mut listed: Vec<String> = stress.scenes.iter().map(|s| s.name.clone()).collect();
+    listed.sort();
+    assert_eq!(scenes, listed);
+    for m in manylights::methods::MethodKind::ALL {
+        assert!(
+            stress.methods.iter().any(|x| x.kind == m),
+            "{m} missing from the stress suite"
+        );
+    }
+    for s in &stress.scenes {
+        assert!(s.skip.is_empty());
+    }
+    for m in &stress.methods {
+        assert!(
+            m.rungs.iter().any(|r| r.is_default),
+            "{}: no default rung",
+            m.kind
+        );
+    }
+}
