@@ -46,7 +46,7 @@ struct EvaluateArgs {
     /// suites/default.toml, suites/quick.toml or suites/stress.toml.
     suite: PathBuf,
     /// Output folder [default: out/evaluate/<suite>, or out/evaluate/<suite>-quick with
-    /// --quick]. Runs already in its runs.csv (same scene, method, rung and reference key)
+    /// --quick]. Runs already in its runs.csv (same scene, method, rung and references' keys)
     /// are not run again.
     #[arg(long)]
     out: Option<PathBuf>,

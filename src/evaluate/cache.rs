@@ -199,6 +199,12 @@ pub struct ReferenceInfo {
     pub rays_per_pixel: f64,
     /// Samples per pixel.
     pub spp: u32,
+    /// VPLs (0 for a method that uses none).
+    #[serde(default)]
+    pub vpls: usize,
+    /// Gather points.
+    #[serde(default)]
+    pub gather_points: usize,
     /// Whether this evaluation took it from the cache.
     #[serde(default)]
     pub cached: bool,

@@ -59,7 +59,7 @@
 //! matrix-building rays. See [`runs::Run`] for every column.
 //!
 //! An interrupted evaluation resumes: the CSV is rewritten after every run, and a run whose
-//! scene, method, rung label and reference key are already in it is not run again (a
+//! scene, method, rung label and references' keys are already in it is not run again (a
 //! changed scene, setting or renderer changes the key, so such runs are redone). A failing
 //! run (an error, a panic, a non-finite pixel) is recorded as `failed: …` and the rest go
 //! on; it is not retried on resume (delete its row, or the CSV, to retry).
@@ -236,6 +236,8 @@ fn render_reference(
                 .sum(),
             rays_per_pixel: r.stats.shadow_rays_per_pixel.mean,
             spp,
+            vpls: r.stats.vpls,
+            gather_points: r.stats.gather_points,
             cached: false,
         },
         image: r.image,
@@ -436,9 +438,14 @@ pub fn run(options: &Options) -> Result<Evaluation> {
             }
         };
         evaluation.references = references.clone();
+        // The runs' key: the references they are measured against.
+        let runs_key = match &truth {
+            None => key.hex.clone(),
+            Some(t) => cache::sha256(format!("{}\n{}", key.hex, t.info.key).as_bytes()),
+        };
 
         for (m, r) in &rungs {
-            let run = base(m, r, &key.hex);
+            let run = base(m, r, &runs_key);
             bar.set_message(format!("{} {} {}", entry.name, m.kind, r.index + 1));
             if let Some(done) = previous.get(&run.resume_key()) {
                 evaluation.runs.push(done.clone());
@@ -465,6 +472,24 @@ pub fn run(options: &Options) -> Result<Evaluation> {
                         })
                     }
                 };
+            // Fairness: a run at the reference's spp must have had its VPLs and gather points
+            // (both deterministic in the seed; a method without VPLs is not checked).
+            if let Some(rendered) = &rendered
+                && run.ok()
+                && rendered.stats.spp == brute.info.spp
+                && rendered.stats.vpls > 0
+                && brute.info.vpls > 0
+                && (rendered.stats.vpls, rendered.stats.gather_points)
+                    != (brute.info.vpls, brute.info.gather_points)
+            {
+                run.status = format!(
+                    "failed: {} VPLs and {} gather points, the reference had {} and {}",
+                    rendered.stats.vpls,
+                    rendered.stats.gather_points,
+                    brute.info.vpls,
+                    brute.info.gather_points
+                );
+            }
             if let Some(rendered) = &rendered {
                 let id = &cache::sha256(format!("{}\n{}", run.label, run.key).as_bytes())[..12];
                 let stem = format!("runs/{}/{}-{id}", entry.name, m.kind);

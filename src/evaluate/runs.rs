@@ -39,8 +39,9 @@ pub struct Run {
     pub label: String,
     /// Whether the rung is the method's default setting.
     pub default_rung: bool,
-    /// The brute-force reference's cache key: ties the run to the scene's inputs, settings
-    /// and the renderer's code (an evaluation resumes only runs with the same key).
+    /// The references' key (the brute-force reference's cache key; with the truth, the hash
+    /// of both keys): ties the run to the scene's inputs, settings and the renderer's code
+    /// (an evaluation resumes only runs with the same key).
     pub key: String,
     /// `ok`, or `failed: ` and why.
     pub status: String,
