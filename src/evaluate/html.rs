@@ -252,7 +252,8 @@ pub fn page(
         }
         s += "</div>\n<p>Lines join each method's rungs in ladder order; thick lines and filled \
               markers are its Pareto frontier, hollow markers rungs off it; dashed lines are the \
-              target errors.</p>\n";
+              target errors. Seconds against brute force are the method's and its light \
+              tree's; against the truth, the whole render's.</p>\n";
         for t in &sc.tables {
             s += &equal_quality(t);
         }

@@ -55,8 +55,9 @@
 //! from the cache or rendered ([`cache`]); then every method at every rung renders with
 //! [`crate::render::render_scene`] on that scene and tracer, so with the same gather points
 //! and VPLs (both are deterministic in the seed; their times are reported apart). A run's
-//! time is its method's phases plus its light tree; its rays per pixel include
-//! matrix-building rays. See [`runs::Run`] for every column.
+//! time is its method's phases plus its light tree; against the path-traced truth (what a
+//! user waits for) the charts and tables add its gather points and VPLs. Its rays per pixel
+//! include matrix-building rays. See [`runs::Run`] for every column.
 //!
 //! An interrupted evaluation resumes: the CSV is rewritten after every run, and a run whose
 //! scene, method, rung label and references' keys are already in it is not run again (a
@@ -576,10 +577,12 @@ fn write_report(
             } else {
                 "brute force"
             };
-            for (cost, x_label) in [
-                ("time", "seconds (method and light tree)"),
-                ("rays", "shadow rays per pixel (mean)"),
-            ] {
+            let seconds = if *kind == "truth" {
+                "seconds (whole render: gather points, VPLs, light tree, method)"
+            } else {
+                "seconds (method and light tree)"
+            };
+            for (cost, x_label) in [("time", seconds), ("rays", "shadow rays per pixel (mean)")] {
                 let series = methods
                     .iter()
                     .map(|m| charts::Series {
@@ -590,7 +593,7 @@ fn write_report(
                             .filter_map(|r| {
                                 Some(frontier::Point {
                                     cost: if cost == "time" {
-                                        r.seconds
+                                        r.cost_seconds(kind)
                                     } else {
                                         r.rays_mean
                                     },

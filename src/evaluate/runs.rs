@@ -161,6 +161,16 @@ impl Run {
         }
     }
 
+    /// The seconds a comparison against `reference` charges the run: against brute force
+    /// (the same gather points and VPLs for every method) the method and its light tree;
+    /// against the truth (what a user waits for) its gather points and VPLs too.
+    pub fn cost_seconds(&self, reference: &str) -> f64 {
+        match reference {
+            "truth" => self.seconds + self.gather_seconds + self.vpl_seconds,
+            _ => self.seconds,
+        }
+    }
+
     /// The stability verdict at this run: `Some(true)` when it fails (more than
     /// [`FAIL_SHARE`] of the pixels off by more than [`FAIL_ERROR`] against brute force, or
     /// the run failed).

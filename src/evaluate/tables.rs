@@ -19,13 +19,14 @@ pub struct EqualQuality {
     pub rows: Vec<(f64, Vec<AtTarget>)>,
 }
 
-/// The (seconds, error) points of `method` on `scene` against `reference`.
+/// The (seconds, error) points of `method` on `scene` against `reference` (seconds as
+/// [`Run::cost_seconds`] counts them).
 pub fn time_points(runs: &[Run], scene: &str, method: &str, reference: &str) -> Vec<Point> {
     runs.iter()
         .filter(|r| r.scene == scene && r.method == method && r.ok())
         .filter_map(|r| {
             r.relmse(reference).map(|error| Point {
-                cost: r.seconds,
+                cost: r.cost_seconds(reference),
                 error,
             })
         })
@@ -100,11 +101,15 @@ impl EqualQuality {
             s += "\n";
         }
         if self.main.is_some() {
+            let seconds = match self.reference {
+                "truth" => "Seconds of the whole render (gather points, VPLs, light tree, method)",
+                _ => "Seconds of the method and its light tree",
+            };
             s += &format!(
-                "\nSeconds at the target, interpolated log–log on each method's Pareto frontier \
-                 (never extrapolated: `≤` where the cheapest rung is already below the target, \
-                 `not reached` where no rung reaches it); in brackets {main}'s speedup over the \
-                 method.\n"
+                "\n{seconds} at the target, interpolated log–log on each method's Pareto \
+                 frontier (never extrapolated: `≤` where the cheapest rung is already below the \
+                 target, `not reached` where no rung reaches it); in brackets {main}'s speedup \
+                 over the method.\n"
             );
         }
         s
