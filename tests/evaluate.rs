@@ -424,7 +424,9 @@ fn the_shipped_suites_load() {
     for s in &stress.scenes {
         assert!(s.skip.is_empty());
     }
-    for m in &stress.methods {
+    // Every method has a default rung for the stability verdict, but the path tracer, whose
+    // default (1 spp) is only noise: its verdict reads `–`.
+    for m in stress.methods.iter().filter(|m| m.kind.name() != "path") {
         assert!(
             m.rungs.iter().any(|r| r.is_default),
             "{}: no default rung",
