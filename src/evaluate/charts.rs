@@ -107,6 +107,8 @@ fn draw<DB: DrawingBackend>(
         .map(|p| p.1)
         .chain(chart.targets.iter().copied());
     let (y0, y1) = log_range(ys);
+    // Room above the data for the legend (upper right): the top third of the chart.
+    let y1 = y1 * (y1 / y0).powf(0.5);
     let mut c = ChartBuilder::on(root)
         .caption(&chart.title, ("sans-serif", 20))
         .margin(12)

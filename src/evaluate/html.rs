@@ -85,17 +85,16 @@ fn figure(f: &Figure) -> String {
         f.rays_scale.1
     );
     s += &format!(
-        "<tr><td class=\"l\">brute force (reference)</td><td><img class=\"px\" src=\"{}\" alt=\"reference\"></td>",
+        "<tr><td class=\"l\">brute force (reference)</td><td><img class=\"px\" src=\"{}\" \
+         alt=\"reference\"></td><td></td><td></td></tr>\n",
         escape(&f.reference)
     );
-    match &f.truth {
-        Some(t) => {
-            s += &format!(
-                "<td class=\"l\">path-traced truth:</td><td><img class=\"px\" src=\"{}\" alt=\"truth\"></td></tr>\n",
-                escape(t)
-            )
-        }
-        None => s += "<td></td><td></td></tr>\n",
+    if let Some(t) = &f.truth {
+        s += &format!(
+            "<tr><td class=\"l\">path-traced truth</td><td><img class=\"px\" src=\"{}\" \
+             alt=\"truth\"></td><td></td><td></td></tr>\n",
+            escape(t)
+        );
     }
     for p in &f.panels {
         let r = &p.run;
