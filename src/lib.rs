@@ -14,8 +14,11 @@
 //!    [`report`]: error metrics against a reference.
 //!
 //! [`render::run`] strings these together, after [`memory`] has estimated what the render
-//! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them.
-//! Around them: [`error`], [`choice`] (enums chosen by name), [`rng`] (seeded streams), [`config`] (settings), [`progress`],
+//! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them;
+//! [`evaluate`] runs suites of scenes × methods × quality ladders against cached references
+//! and reports speed against accuracy.
+//! Around them: [`error`], [`choice`] (enums chosen by name), [`rng`] (seeded streams),
+//! [`config`] (settings), [`progress`],
 //! [`color`] (luminance) and [`warp`] (random directions).
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -44,3 +47,4 @@ pub mod memory;
 pub mod render;
 pub mod verify;
 pub mod bench;
+pub mod evaluate;
