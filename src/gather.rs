@@ -190,21 +190,34 @@ mod tests {
         for spp in [1u32, 4, 5, 9, 16] {
             let o = sample_offsets(spp, &mut rng);
             assert_eq!(o.len(), spp as usize);
-            // Each 1-D projection has exactly one sample per 1/√spp (square) or 1/spp stratum.
-            let k = if (spp as f64).sqrt().fract() == 0.0 {
-                (spp as f64).sqrt() as usize
-            } else {
-                spp as usize
+            let square = (spp as f64).sqrt().fract() == 0.0;
+            // A square count is a jittered grid: one sample in each of the √spp × √spp cells.
+            // Any other count is a Latin hypercube: one sample in each 1/spp stratum of x and
+            // one in each of y.
+            let (kx, ky) = match square {
+                true => ((spp as f64).sqrt() as usize, (spp as f64).sqrt() as usize),
+                false => (spp as usize, spp as usize),
             };
-            let mut counts = vec![0; k];
+            let mut cells = vec![0; kx * ky];
+            let (mut xs, mut ys) = (vec![0; kx], vec![0; ky]);
             for &(x, y) in &o {
                 assert!((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y));
-                counts[(x * k as f32) as usize] += 1;
+                let (i, j) = ((x * kx as f32) as usize, (y * ky as f32) as usize);
+                cells[j * kx + i] += 1;
+                xs[i] += 1;
+                ys[j] += 1;
             }
             assert!(
-                counts.iter().all(|&c| c == spp as usize / k),
-                "{spp}: {counts:?}"
+                xs.iter().all(|&c| c == spp as usize / kx),
+                "{spp} x: {xs:?}"
             );
+            assert!(
+                ys.iter().all(|&c| c == spp as usize / ky),
+                "{spp} y: {ys:?}"
+            );
+            if square {
+                assert!(cells.iter().all(|&c| c == 1), "{spp} cells: {cells:?}");
+            }
         }
     }
 }

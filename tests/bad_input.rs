@@ -3,26 +3,14 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use manylights::accel::Backend;
 use manylights::config::{RenderSettings, SceneOverrides};
 use manylights::scene;
 
-const CAMERA: &str =
-    "[camera]\nposition = [0.5, 0.5, 3]\ntarget = [0.5, 0.5, 0]\nfov = 40\nresolution = [8, 8]\n";
-const QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
-const LIGHT: &str = "[[point_light]]\nposition = [0.5, 0.5, 1]\nintensity = [1, 1, 1]\n";
-
-/// A scene folder with `files`, returning the path of `scene.toml`.
-fn scene_dir(name: &str, files: &[(&str, &str)]) -> PathBuf {
-    let d = common::temp_dir(name);
-    for (f, text) in files {
-        std::fs::write(d.join(f), text).unwrap();
-    }
-    d.join("scene.toml")
-}
+use common::quad::{CAMERA, LIGHT, QUAD, quad_scene, quad_scene_with, scene_dir};
 
 /// Run `manylights render` on `scene`; returns (exit code, stderr).
 fn cli_render(scene: &Path, extra: &[&str]) -> (i32, String) {
@@ -88,15 +76,12 @@ fn malformed_toml() {
 
 #[test]
 fn malformed_obj() {
-    let s = scene_dir(
+    let s = quad_scene_with(
         "bad-obj",
-        &[
-            ("q.obj", "v 0 0 0\nv 1 0 0\nv 1 1\nf 1 2 3\n"),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
+        CAMERA,
+        LIGHT,
+        "v 0 0 0\nv 1 0 0\nv 1 1\nf 1 2 3\n",
+        "",
     );
     let e = load_err(&s);
     assert!(e.contains("q.obj:3") && e.contains("3 coordinates"), "{e}");
@@ -121,59 +106,29 @@ fn malformed_mtl() {
 
 #[test]
 fn no_emitters() {
-    let s = scene_dir(
-        "dark",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene_with("dark", CAMERA, "", QUAD, "");
     let e = load_err(&s);
     assert!(e.contains("scene.toml") && e.contains("no light"), "{e}");
 }
 
 #[test]
 fn nan_coordinates() {
-    let s = scene_dir(
+    let s = quad_scene_with(
         "nan",
-        &[
-            ("q.obj", "v 0 0 0\nv 1 0 0\nv 1 NaN 0\nf 1 2 3\n"),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
+        CAMERA,
+        LIGHT,
+        "v 0 0 0\nv 1 0 0\nv 1 NaN 0\nf 1 2 3\n",
+        "",
     );
     let e = load_err(&s);
     assert!(e.contains("q.obj:3") && e.contains("not finite"), "{e}");
     // NaN in the scene file itself.
     let cam = CAMERA.replace("fov = 40", "fov = nan");
-    let s = scene_dir(
-        "nan-toml",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{cam}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene_with("nan-toml", &cam, LIGHT, QUAD, "");
     let e = load_err(&s);
     assert!(e.contains("fov"), "{e}");
     let light = LIGHT.replace("[1, 1, 1]", "[1, nan, 1]");
-    let s = scene_dir(
-        "nan-light",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{light}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene_with("nan-light", CAMERA, &light, QUAD, "");
     let e = load_err(&s);
     assert!(e.contains("point light 1"), "{e}");
 }
@@ -182,16 +137,7 @@ fn nan_coordinates() {
 fn degenerate_triangles_are_dropped_with_a_warning() {
     // One good triangle, one with a repeated vertex, one with three collinear vertices.
     let obj = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\nf 1 2 4\n";
-    let s = scene_dir(
-        "degenerate",
-        &[
-            ("q.obj", obj),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene_with("degenerate", CAMERA, LIGHT, obj, "");
     let scene = scene::load(&s).unwrap();
     assert_eq!(scene.triangles.len(), 1);
     let dropped: Vec<_> = scene
@@ -205,15 +151,12 @@ fn degenerate_triangles_are_dropped_with_a_warning() {
         "{dropped:?}"
     );
     // Only degenerate triangles: an error, not an empty render.
-    let s = scene_dir(
+    let s = quad_scene_with(
         "all-degenerate",
-        &[
-            ("q.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n"),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
+        CAMERA,
+        LIGHT,
+        "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
+        "",
     );
     let e = load_err(&s);
     assert!(e.contains("no (non-degenerate) triangles"), "{e}");
@@ -221,28 +164,10 @@ fn degenerate_triangles_are_dropped_with_a_warning() {
 
 #[test]
 fn zero_vpls() {
-    let s = scene_dir(
-        "zero-vpls",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[vpl]\ncount = 0\n[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene("zero-vpls", "[vpl]\ncount = 0\n");
     assert!(load_err(&s).contains("vpl.count must be in [1, 50000000]"));
     // And on the command line.
-    let s = scene_dir(
-        "zero-vpls-cli",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene("zero-vpls-cli", "");
     let (code, err) = cli_render(&s, &["--vpls", "0"]);
     assert_eq!(code, 2);
     assert!(err.contains("--vpls"), "{err}");
@@ -261,16 +186,7 @@ fn zero_vpls() {
 fn camera_seeing_nothing_warns_and_writes_black() {
     // The camera looks away from the quad.
     let cam = CAMERA.replace("target = [0.5, 0.5, 0]", "target = [0.5, 0.5, 6]");
-    let s = scene_dir(
-        "blind",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{cam}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene_with("blind", &cam, LIGHT, QUAD, "");
     let scene = scene::load(&s).unwrap();
     let tracer = common::tracer(Backend::Bvh, &scene);
     let r = common::render(&scene, tracer.as_ref(), &common::brute());
@@ -290,16 +206,7 @@ fn camera_seeing_nothing_warns_and_writes_black() {
 
 #[test]
 fn impossible_parameters() {
-    let s = scene_dir(
-        "params",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene("params", "");
     for (args, needle) in [
         (&["--spp", "0"][..], "--spp"),
         (&["--threads", "0"][..], "--threads"),
@@ -347,16 +254,7 @@ fn impossible_parameters() {
 
 #[test]
 fn unwritable_output_is_an_error_not_a_panic() {
-    let s = scene_dir(
-        "unwritable",
-        &[
-            ("q.obj", QUAD),
-            (
-                "scene.toml",
-                &format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n"),
-            ),
-        ],
-    );
+    let s = quad_scene("unwritable", "");
     let o = Command::new(env!("CARGO_BIN_EXE_manylights"))
         .args([
             "render",

@@ -24,24 +24,15 @@ fn same_image_at_one_and_two_threads() {
             let images: Vec<_> = [1, 2, 3]
                 .into_iter()
                 .map(|threads| {
-                    let pool = rayon::ThreadPoolBuilder::new()
-                        .num_threads(threads)
-                        .build()
-                        .unwrap();
-                    pool.install(|| common::render(&scene, tracer.as_ref(), &settings))
+                    common::on_threads(threads, || {
+                        common::render(&scene, tracer.as_ref(), &settings)
+                    })
                 })
                 .collect();
-            let bits = |r: &manylights::render::Rendered| -> Vec<u32> {
-                r.image
-                    .pixels
-                    .iter()
-                    .flat_map(|p| p.to_array().map(f32::to_bits))
-                    .collect()
-            };
             assert!(images[0].image.mean().x > 0.01, "the image is lit");
             for other in &images[1..] {
                 assert!(
-                    bits(&images[0]) == bits(other),
+                    common::bits(&images[0].image) == common::bits(&other.image),
                     "{backend}, spp {spp}: images differ"
                 );
                 assert_eq!(images[0].shadow_rays_per_pixel, other.shadow_rays_per_pixel);

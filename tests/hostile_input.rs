@@ -18,33 +18,12 @@ use manylights::methods::MethodKind;
 use manylights::shading::Shading;
 use manylights::{output, scene};
 
-const CAMERA: &str =
-    "[camera]\nposition = [0.5, 0.5, 3]\ntarget = [0.5, 0.5, 0]\nfov = 40\nresolution = [8, 8]\n";
-const QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
-const LIGHT: &str = "[[point_light]]\nposition = [0.5, 0.5, 1]\nintensity = [1, 1, 1]\n";
+use common::quad::{CAMERA, LIGHT, QUAD, quad_scene, scene_dir};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures/hostile")
         .join(name)
-}
-
-/// A scene folder with `files`; returns the path of `scene.toml`.
-fn scene_dir(name: &str, files: &[(&str, &[u8])]) -> PathBuf {
-    let d = common::temp_dir(name);
-    for (f, bytes) in files {
-        std::fs::write(d.join(f), bytes).unwrap();
-    }
-    d.join("scene.toml")
-}
-
-/// The quad lit by a point light, with `extra` appended to the scene file.
-fn quad_scene(name: &str, extra: &str) -> PathBuf {
-    let toml = format!("{CAMERA}{LIGHT}[[mesh]]\nfile = \"q.obj\"\n{extra}");
-    scene_dir(
-        name,
-        &[("q.obj", QUAD.as_bytes()), ("scene.toml", toml.as_bytes())],
-    )
 }
 
 /// Run the CLI with `args`, killing it after `timeout`; returns (exit code, stdout, stderr).

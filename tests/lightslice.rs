@@ -88,11 +88,7 @@ fn default_settings_on_the_cornell_box() {
     let runs: Vec<Rendered> = [1, 2]
         .into_iter()
         .map(|threads| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
+            common::on_threads(threads, || {
                 render(
                     &s,
                     &tracer,

@@ -69,11 +69,9 @@ fn default_settings_on_the_cornell_box() {
     let runs: Vec<Rendered> = [1, 2]
         .into_iter()
         .map(|threads| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| render(&s, &tracer, MethodKind::Mrcs, MrcsParams::default()))
+            common::on_threads(threads, || {
+                render(&s, &tracer, MethodKind::Mrcs, MrcsParams::default())
+            })
         })
         .collect();
     let m = &runs[0];

@@ -329,23 +329,12 @@ fn deterministic_at_one_and_two_threads() {
             let renders: Vec<_> = [1, 2]
                 .into_iter()
                 .map(|threads| {
-                    let pool = rayon::ThreadPoolBuilder::new()
-                        .num_threads(threads)
-                        .build()
-                        .unwrap();
-                    pool.install(|| common::render(scene, tracer.as_ref(), &path(4)))
+                    common::on_threads(threads, || common::render(scene, tracer.as_ref(), &path(4)))
                 })
                 .collect();
-            let bits = |r: &manylights::render::Rendered| -> Vec<u32> {
-                r.image
-                    .pixels
-                    .iter()
-                    .flat_map(|p| p.to_array().map(f32::to_bits))
-                    .collect()
-            };
             let name = scene.source.display();
             assert!(
-                bits(&renders[0]) == bits(&renders[1]),
+                common::bits(&renders[0].image) == common::bits(&renders[1].image),
                 "{name}, {backend}: images differ"
             );
             assert_eq!(

@@ -163,6 +163,7 @@ mod tests {
         ];
         let d_min2 = 0.01;
         let mut checked = 0;
+        let mut leaves = 0;
         let mut tightest = 0.0f32;
         for trial in 0..300 {
             let normal = sample_sphere(r.next_f32(), r.next_f32());
@@ -198,10 +199,20 @@ mod tests {
                     );
                     tightest = tightest.max(u / b.max(1e-30));
                     checked += 1;
+                    // Tight: a leaf's box is its VPL's position and its cone its normal, so
+                    // every factor of its bound is the estimate's own.
+                    if node.count == 1 {
+                        assert!(
+                            u >= b * (1.0 - 1e-3) - 1e-7,
+                            "trial {trial}: leaf bound {b} is loose, U = {u}"
+                        );
+                        leaves += 1;
+                    }
                 }
             }
         }
         assert!(checked > 1_000_000, "{checked}");
+        assert_eq!(leaves, 300 * vpls.len());
         // Not vacuous: some estimates come close to their bounds.
         assert!(tightest > 0.5, "{tightest}");
     }
@@ -219,6 +230,7 @@ mod tests {
         };
         let mut r = Rng::new(6, Domain::Method, 0);
         let d_min2 = 0.01;
+        let mut worst_tightest = f32::INFINITY;
         for _ in 0..100 {
             // A small cluster of gather points around a random spot with similar normals.
             let centre = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
@@ -253,8 +265,13 @@ mod tests {
                 cone,
                 brdf_max: brdf,
             };
+            // Not vacuous: over the leaves, the best pair comes within a small factor of
+            // its bound (the cluster's extent, cone and BRDF peak loosen it, but not
+            // without limit).
+            let mut tightest = 0.0f32;
             for node in &tree.nodes {
                 let b = g.bound(node, d_min2);
+                assert!(b.is_finite(), "{b}");
                 for &v in &tree.order[node.first as usize..(node.first + node.count) as usize] {
                     let as_rep = Vpl {
                         intensity: node.intensity,
@@ -263,9 +280,14 @@ mod tests {
                     for p in &points {
                         let u = luminance(unshadowed(p, &m, &as_rep, d_min2));
                         assert!(u <= b * (1.0 + 1e-4) + 1e-7, "U = {u} > bound {b}");
+                        if node.count == 1 {
+                            tightest = tightest.max(u / b.max(1e-30));
+                        }
                     }
                 }
             }
+            worst_tightest = worst_tightest.min(tightest);
         }
+        assert!(worst_tightest > 0.1, "{worst_tightest}");
     }
 }

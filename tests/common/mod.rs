@@ -1,6 +1,9 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod floor;
+pub mod quad;
+
 use std::path::{Path, PathBuf};
 
 use manylights::accel::{self, Backend, Tracer};
@@ -98,6 +101,15 @@ impl Tracer for CountingTracer {
             .fetch_add(rays.len() as u64, std::sync::atomic::Ordering::Relaxed);
         self.inner.occluded(rays, occluded)
     }
+}
+
+/// `f()` on a pool of `threads` threads (determinism tests run the same work on several).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
 }
 
 /// The bits of an image's pixels, for bit-for-bit comparisons.
