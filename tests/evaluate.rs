@@ -121,6 +121,34 @@ fn files_with_extension(dir: &Path, ext: &str) -> Vec<PathBuf> {
     out
 }
 
+/// Open `page` in headless Chromium and return its `data-images-shown` ("k/n": k of its n
+/// images decoded, set by the page's script on load); `None` without a Chromium.
+fn images_shown_in_chromium(page: &Path) -> Option<String> {
+    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .into_iter()
+        .find(|p| Path::new(p).is_file())?;
+    let o = std::process::Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--allow-file-access-from-files",
+            "--dump-dom",
+        ])
+        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
+        .output()
+        .expect("chromium runs");
+    let dom = String::from_utf8_lossy(&o.stdout);
+    let at = dom.find("data-images-shown=\"").unwrap_or_else(|| {
+        panic!(
+            "chromium's DOM has no data-images-shown: {}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    let rest = &dom[at + "data-images-shown=\"".len()..];
+    Some(rest[..rest.find('"').unwrap()].to_string())
+}
+
 #[test]
 fn the_quick_suite_runs_end_to_end_and_resumes() {
     let suite_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/quick.toml");
@@ -201,6 +229,14 @@ fn the_quick_suite_runs_end_to_end_and_resumes() {
     }
     for s in &suite.scenes {
         assert!(html.contains(&format!("<h2>{}</h2>", s.name)));
+    }
+    // And a browser shows every image the page names.
+    let images = html.matches("<img ").count();
+    match images_shown_in_chromium(&out.join("index.html")) {
+        Some(shown) => assert_eq!(shown, format!("{images}/{images}")),
+        None => {
+            eprintln!("SKIPPED: no chromium on this machine; index.html not opened in a browser")
+        }
     }
     let md = std::fs::read_to_string(out.join("equal-quality.md")).unwrap();
     assert!(md.contains("| target relative MSE |"), "{md}");

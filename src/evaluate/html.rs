@@ -52,6 +52,13 @@ img.strip{width:256px;height:14px;display:block}\
 .charts img{width:600px;margin:4px}\
 code{background:#f3f3f3;padding:0 3px}";
 
+/// On load, `data-images-shown="k/n"` on the body: k of the page's n images decoded. A browser
+/// test (tests/evaluate.rs, headless Chromium) reads it to check that the page shows every
+/// image it names.
+const SHOWN: &str = "<script>addEventListener('load',()=>{const i=[...document.images];\
+document.body.dataset.imagesShown=i.filter(x=>x.complete&&x.naturalWidth>0).length+'/'+i.length})\
+</script>\n";
+
 fn equal_quality(t: &EqualQuality) -> String {
     let mut s = format!(
         "<h4>Equal quality {}</h4>\n<table><tr><th>target relative MSE</th>",
@@ -262,5 +269,5 @@ pub fn page(
     }
     s += "<h2>Every run</h2>\n";
     s += &runs_table(&evaluation.runs);
-    s + "</body></html>\n"
+    s + SHOWN + "</body></html>\n"
 }
