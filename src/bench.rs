@@ -272,6 +272,10 @@ pub struct MethodRow {
     pub matrix_rays_per_pixel: f64,
     /// Cut size per pixel (mean), for cut methods.
     pub cut_size_per_pixel: Option<f64>,
+    /// Seconds the method's shadow rays alone would take at the scene's batched shadow-ray
+    /// rate ([`MethodBench::shadow_rays_per_second`]): the least time a method that traces
+    /// them can take.
+    pub ray_limit_seconds: f64,
     /// Error against the reference (the brute-force row), if there is one.
     pub error: Option<crate::report::ImageError>,
 }
@@ -289,24 +293,30 @@ pub struct MethodBench {
     pub spp: u32,
     /// VPLs.
     pub vpls: usize,
+    /// Shadow rays per second of this tracer on this scene, on the same threads, in batches
+    /// of 256 (the shadow set of `bench tracers`, best of three, measured before the methods).
+    pub shadow_rays_per_second: f64,
     /// One row per method, in the order asked.
     pub rows: Vec<MethodRow>,
 }
 
 impl MethodBench {
-    /// A plain-text table, with time and rays as ratios to brute force.
+    /// A plain-text table, with time and rays as ratios to brute force, and each method's
+    /// time as a multiple of its ray limit.
     pub fn table(&self) -> String {
         let brute = self.rows.iter().find(|r| r.method == "brute");
         let mut s = format!(
-            "{} ({}x{}, {} spp, {} VPLs, {})\n{:<16} {:>9} {:>9} {:>12} {:>10} {:>10} {:>11} {:>9}\n",
+            "{} ({}x{}, {} spp, {} VPLs, {}; shadow rays at {:.2} Mrays/s)\n{:<16} {:>9} {:>9} {:>9} {:>12} {:>10} {:>10} {:>11} {:>9}\n",
             self.scene,
             self.resolution[0],
             self.resolution[1],
             self.spp,
             self.vpls,
             self.backend,
+            self.shadow_rays_per_second / 1e6,
             "method",
             "seconds",
+            "× limit",
             "speedup",
             "rays/pixel",
             "rays/bf",
@@ -317,10 +327,12 @@ impl MethodBench {
         for r in &self.rows {
             let speedup = brute.map(|b| b.seconds / r.seconds.max(1e-9));
             let rays = brute.map(|b| r.shadow_rays_per_pixel / b.shadow_rays_per_pixel.max(1e-9));
+            let limit = (r.ray_limit_seconds > 0.0).then(|| r.seconds / r.ray_limit_seconds);
             s += &format!(
-                "{:<16} {:>9.3} {:>9} {:>12.1} {:>10} {:>10} {:>11} {:>9}\n",
+                "{:<16} {:>9.3} {:>9} {:>9} {:>12.1} {:>10} {:>10} {:>11} {:>9}\n",
                 r.method,
                 r.seconds,
+                limit.map_or("-".into(), |x| format!("{x:.1}")),
                 speedup.map_or("-".into(), |x| format!("{x:.1}x")),
                 r.shadow_rays_per_pixel,
                 rays.map_or("-".into(), |x| format!("{:.2} %", 100.0 * x)),
@@ -334,8 +346,18 @@ impl MethodBench {
                 )),
             );
         }
+        s += "× limit: seconds over the seconds the method's shadow rays take at the batched \
+              rate above (1 would be all ray tracing).\n";
         s
     }
+}
+
+/// Shadow rays per second of `tracer` on `scene` on the current threads: the shadow set of
+/// the tracer benchmark (16 rays per gather point), in batches of 256, best of three.
+pub fn shadow_rate(scene: &Scene, tracer: &dyn Tracer) -> f64 {
+    let sets = RaySets::new(scene, tracer, 16);
+    let rays = sets.get(RayKind::Shadow);
+    best_rate(rays.len(), 3, || trace(tracer, RayKind::Shadow, rays)).0
 }
 
 /// Render `scene` with each of `methods` on one tracer and compare them with brute force
@@ -348,6 +370,7 @@ pub fn run_methods(
 ) -> crate::error::Result<MethodBench> {
     use crate::methods::MethodKind;
     let tolerance = 2.0 * settings.cuts.epsilon as f64;
+    let rate = shadow_rate(scene, tracer);
     let mut renders = Vec::new();
     for &m in methods {
         let s = crate::config::RenderSettings {
@@ -369,6 +392,7 @@ pub fn run_methods(
             matrix_rays_per_pixel: r.stats.rays.matrix as f64
                 / (r.stats.width as f64 * r.stats.height as f64).max(1.0),
             cut_size_per_pixel: r.stats.cut_size_per_pixel.map(|c| c.mean),
+            ray_limit_seconds: r.stats.rays.shadow as f64 / rate,
             error: reference
                 .as_ref()
                 .map(|b| crate::report::ImageError::between(&r.image, b, tolerance)),
@@ -381,6 +405,7 @@ pub fn run_methods(
         spp: settings.spp,
         // The path tracer makes none: the count of the methods that use them.
         vpls: renders.iter().map(|(_, r)| r.stats.vpls).max().unwrap_or(0),
+        shadow_rays_per_second: rate,
         rows,
     })
 }
