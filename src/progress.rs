@@ -27,7 +27,7 @@ impl Progress {
         let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
         bar.set_style(
             ProgressStyle::with_template(
-                "{msg:>14} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}",
+                "{msg:>14} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
