@@ -209,14 +209,37 @@ pub struct RecoveryParams {
     /// validation is the method's own check).
     #[arg(long, default_value_t = 32, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub validation_batch: usize,
-    /// Share of wrongly predicted validation rows above which a column gets more samples
-    /// (0.03: one wrong row in 32 passes, two do not).
+    /// Share of a validation batch's unshadowed luminance (Σ U of its rows) that was wrongly
+    /// predicted, above which a column gets more samples in the next round.
     #[arg(long, default_value_t = 0.03, value_parser = within::<f32>(Range::closed(0.0, 1.0)))]
     pub validation_threshold: f32,
-    /// Most adaptive sampling rounds (at least 1: the rounds are the method's repair).
+    /// A slice is flagged, and repaired, when the error its validation batches estimate for its
+    /// untraced entries exceeds this share of its radiance: Σ |wrong prediction| / Σ L, the
+    /// luminance-weighted mean relative error of its pixels (the units of the image error; the
+    /// Lightcuts ε of 2 %). At most ½: a larger one would switch the check off.
+    #[arg(long, default_value_t = 0.02, value_parser = within::<f64>(Range::open_closed(0.0, 0.5)))]
+    pub slice_error_threshold: f64,
+    /// Whether a flagged slice is repaired (its worst columns traced whole until its estimated
+    /// error is under the threshold). `--no-repair` keeps the flag but not the repair: an
+    /// ablation switch, recorded with the parameters in the stats JSON.
+    #[arg(long = "no-repair", action = clap::ArgAction::SetFalse)]
+    pub repair: bool,
+    /// Whether untraced entries whose traced neighbours disagree (a vote strictly between 0 and
+    /// 1, or no traced neighbour at all) are traced rather than predicted: the shadow-boundary
+    /// corrector. `--no-boundary-tracing` predicts them by the vote alone: an ablation switch,
+    /// recorded with the parameters in the stats JSON.
+    #[arg(long = "no-boundary-tracing", action = clap::ArgAction::SetFalse)]
+    pub boundary_tracing: bool,
+    /// The corrector also traces every untraced entry of a row whose own traced entries its
+    /// neighbours mispredict (leave-one-out) by more than this share of their U: a row unlike
+    /// its neighbours, as in a contact shadow or behind a lamp, is not predicted from them.
+    #[arg(long, default_value_t = 0.02, value_parser = within::<f64>(Range::open_closed(0.0, 0.5)))]
+    pub row_error_threshold: f64,
+    /// Most adaptive sampling rounds (at least 1: the rounds are the method's validation, which
+    /// the slice's flag and repair are measured from).
     #[arg(long, default_value_t = 4, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]
     pub max_rounds: usize,
-    /// Most traced share of a column before it is declared failed (and traced whole).
+    /// Most traced share of a column before its adaptive rounds stop.
     #[arg(long, default_value_t = 0.5, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub max_sample_rate: f32,
     /// Columns with at most this many non-zero entries are traced whole.

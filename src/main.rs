@@ -427,6 +427,12 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
         e.tolerance,
         100.0 * e.within_tolerance
     );
+    println!("worst pixel relative error {:.4}", e.worst_relative_error);
+    println!(
+        "pixels more than {} off: {:.4} %",
+        manylights::report::FAR_OFF,
+        100.0 * e.far_off
+    );
     if let Some(path) = &args.error_map {
         let errors = manylights::report::relative_errors(&image, &reference);
         // Heatmap counts in units of 1 % of the tolerance, full scale at twice the tolerance.

@@ -19,7 +19,14 @@ pub struct ImageError {
     pub within_tolerance: f64,
     /// The tolerance of `within_tolerance`.
     pub tolerance: f64,
+    /// The largest relative luminance error of one pixel (the worst pixel).
+    pub worst_relative_error: f64,
+    /// Share of pixels whose relative luminance error exceeds [`FAR_OFF`].
+    pub far_off: f64,
 }
+
+/// A pixel is "far off" by more than this relative luminance error (the stability issue's 25 %).
+pub const FAR_OFF: f64 = 0.25;
 
 /// `|a − b| / max(b, floor)` on luminance, with `floor` 1e-3 of the reference's mean luminance,
 /// so that black reference pixels count as right only when the image is black there too.
@@ -68,6 +75,8 @@ impl ImageError {
             mean_relative_error: errors.iter().sum::<f64>() / n,
             within_tolerance: errors.iter().filter(|&&e| e <= tolerance).count() as f64 / n,
             tolerance,
+            worst_relative_error: errors.iter().copied().fold(0.0, f64::max),
+            far_off: errors.iter().filter(|&&e| e > FAR_OFF).count() as f64 / n,
         }
     }
 }
@@ -89,6 +98,10 @@ mod tests {
         let se = 3.0 * 0.01 + 3.0 * 0.25;
         assert!((e.relative_mse - se / (3.0 + 3.0 + 12.0)).abs() < 1e-6);
         assert!((e.rmse - (se / 12.0f64).sqrt()).abs() < 1e-6);
+        // The worst pixel is the one black in the reference: 0.5 over the floor, 1e-3 of the
+        // mean luminance 1; it alone is more than 25 % off.
+        assert!((e.worst_relative_error - 500.0).abs() < 0.5, "{e:?}");
+        assert!((e.far_off - 0.25).abs() < 1e-12);
         assert_eq!(
             ImageError::between(&reference, &reference, 0.0).within_tolerance,
             1.0

@@ -84,12 +84,22 @@ pub struct SliceReport {
     pub iterations: u32,
     /// Final separation residual.
     pub residual: f64,
-    /// Largest validation error left.
+    /// Largest validation error left (mispredicted share of a batch's U).
     pub validation_error: f32,
-    /// Whether the slice failed validation or separation and was repaired.
+    /// The slice's estimated error from its validation batches: Σ |wrong prediction| / Σ L
+    /// over its pixels (luminance), the units of `slice_error_threshold`.
+    pub estimated_error: f64,
+    /// The same estimate after the repair (equal to it without one).
+    pub estimated_error_after_repair: f64,
+    /// Whether the estimated error exceeded `slice_error_threshold` (then it was repaired,
+    /// unless `--no-repair`).
     pub failed: bool,
     /// Columns traced whole in the repair.
     pub repaired_columns: usize,
+    /// Shadow rays the repair traced.
+    pub repair_rays: u64,
+    /// Shadow rays the shadow-boundary corrector traced.
+    pub boundary_rays: u64,
     /// Whether the recovered matrix shaded the slice (else the predicted one did).
     pub recovery_used: bool,
     /// Traced entries held out to choose between them.
@@ -107,8 +117,12 @@ pub struct Report {
     pub params: RecoveryParams,
     /// Slices.
     pub slices: usize,
-    /// Slices flagged as failed (and repaired).
+    /// Slices flagged as failed (and repaired, unless `--no-repair`).
     pub failed_slices: usize,
+    /// Shadow rays of the repairs, over all slices.
+    pub repair_rays: u64,
+    /// Shadow rays of the shadow-boundary corrector, over all slices.
+    pub boundary_rays: u64,
     /// Mean columns per slice.
     pub mean_cut: f64,
     /// Mean traced share of the non-zero entries.
@@ -131,6 +145,8 @@ impl Report {
             params,
             slices: per_slice.len(),
             failed_slices: per_slice.iter().filter(|r| r.failed).count(),
+            repair_rays: per_slice.iter().map(|r| r.repair_rays).sum(),
+            boundary_rays: per_slice.iter().map(|r| r.boundary_rays).sum(),
             mean_cut: mean(|r| r.cut as f64),
             mean_sampled_fraction: mean(|r| r.sampled_fraction),
             mean_rank: mean(|r| r.rank as f64),
@@ -287,21 +303,59 @@ impl SamplingRecovery {
         let n = matrix.n;
         lap(&mut times, 1);
 
-        // Step 4: sparse sampling with adaptive rounds; failed columns traced whole.
+        // Step 4: sparse sampling with adaptive rounds, which estimate each column's error.
         let neighbours = prediction::RowNeighbours::new(&keys);
         let sampling = sampling::sample(&mut matrix, &keys, &neighbours, &cut.nearby, p, &mut rng);
-        trace_columns(&mut matrix, &sampling.failed);
+        // The flag: the slice's estimated error over its radiance above the threshold; the
+        // repair traces its worst columns whole until the estimate is under it.
+        let radiance_estimate = estimated_radiance(&matrix);
+        let estimated_error = sampling.estimated_error(radiance_estimate);
+        let flagged = estimated_error > p.slice_error_threshold;
+        let rays_before_repair: u64 = matrix.rays.iter().map(|&r| r as u64).sum();
+        let repaired = if flagged && p.repair {
+            repair_columns(
+                &sampling.column_estimate,
+                p.slice_error_threshold * radiance_estimate,
+            )
+        } else {
+            Vec::new()
+        };
+        trace_columns(&mut matrix, &repaired);
+        let repair_rays = matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_repair;
+        let mut left: f64 = sampling.column_estimate.iter().sum();
+        for &j in &repaired {
+            left -= sampling.column_estimate[j as usize];
+        }
+        let estimated_error_after = if radiance_estimate > 0.0 {
+            left / radiance_estimate
+        } else {
+            estimated_error
+        };
         lap(&mut times, 2);
+
+        // Step 5a: the shadow-boundary corrector traces the entries whose neighbours disagree.
+        let rays_before_boundary: u64 = matrix.rays.iter().map(|&r| r as u64).sum();
+        let votes = {
+            let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
+            prediction::correct(
+                &mut matrix,
+                &predictor,
+                p.boundary_tracing,
+                p.row_error_threshold,
+            )
+        };
+        let boundary_rays =
+            matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_boundary;
 
         // Only noisy slices are separated; they hold out traced entries to test it on.
         let noise = recovery::Noise::of(&matrix, &sampling.column_error);
         let noisy = p.separation && noise.is_noisy(p.min_noise);
         let held = recovery::HeldOut::take(&mut matrix, noisy, &mut rng);
 
-        // Step 5: prediction of the rest (D, Q).
+        // Step 5b: prediction of the rest (D, Q).
         let filled = {
             let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
-            prediction::fill(&matrix, &predictor)
+            prediction::fill(&matrix, &predictor, &votes)
         };
         held.restore(&mut matrix);
         lap(&mut times, 3);
@@ -350,8 +404,12 @@ impl SamplingRecovery {
                 iterations: report.iterations,
                 residual: report.residual,
                 validation_error: sampling.worst_error,
-                failed: !sampling.failed.is_empty(),
-                repaired_columns: sampling.failed.len(),
+                estimated_error,
+                estimated_error_after_repair: estimated_error_after,
+                failed: flagged,
+                repaired_columns: repaired.len(),
+                repair_rays,
+                boundary_rays,
                 recovery_used: choice.use_recovery,
                 held_out: choice.held_out,
                 held_out_error_prediction: choice.prediction_error,
@@ -360,6 +418,58 @@ impl SamplingRecovery {
             times,
         }
     }
+}
+
+/// The slice's radiance (luminance, summed over rows) as far as it is known before the
+/// prediction: traced entries exact, untraced ones by the column's traced visible share.
+fn estimated_radiance(matrix: &Reduced) -> f64 {
+    let mut total = 0.0;
+    for j in 0..matrix.n {
+        let (mut traced_u, mut visible_u, mut unknown_u) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..matrix.m {
+            let k = matrix.at(i, j);
+            let u = matrix.u[k] as f64;
+            match matrix.state[k] {
+                Entry::Zero => {}
+                Entry::Unknown => unknown_u += u,
+                Entry::Visible => {
+                    traced_u += u;
+                    visible_u += u;
+                }
+                Entry::Blocked => traced_u += u,
+            }
+        }
+        let share = if traced_u > 0.0 {
+            visible_u / traced_u
+        } else {
+            1.0
+        };
+        total += visible_u + share * unknown_u;
+    }
+    total
+}
+
+/// The repair: the columns with the largest estimated errors, worst first, until what is left
+/// is at most `budget`.
+fn repair_columns(column_estimate: &[f64], budget: f64) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..column_estimate.len() as u32)
+        .filter(|&j| column_estimate[j as usize] > 0.0)
+        .collect();
+    order.sort_by(|&a, &b| {
+        column_estimate[b as usize]
+            .total_cmp(&column_estimate[a as usize])
+            .then(a.cmp(&b))
+    });
+    let mut left: f64 = column_estimate.iter().sum();
+    let mut picked = Vec::new();
+    for j in order {
+        if left <= budget {
+            break;
+        }
+        left -= column_estimate[j as usize];
+        picked.push(j);
+    }
+    picked
 }
 
 /// Trace every untraced entry of `columns`.

@@ -88,8 +88,14 @@ impl<'a> Predictor<'a> {
         }
     }
 
-    /// The vote for the visibility of entry (i, j), in [0, 1].
+    /// The vote for the visibility of entry (i, j), in [0, 1]; 1 without traced neighbours.
     pub fn vote(&self, matrix: &Reduced, i: usize, j: usize) -> f32 {
+        self.vote_of(matrix, i, j).unwrap_or(1.0)
+    }
+
+    /// The vote for the visibility of entry (i, j), in [0, 1], or `None` when no neighbour in
+    /// either direction is traced.
+    pub fn vote_of(&self, matrix: &Reduced, i: usize, j: usize) -> Option<f32> {
         let h = self.neighbours.spacing;
         // Along the column: traced rows among the nearest.
         let (mut sum, mut weight) = (0.0f32, 0.0f32);
@@ -134,12 +140,94 @@ impl<'a> Predictor<'a> {
         }
         let col_vote = (seen > 0).then(|| lit as f32 / seen as f32);
         match (row_vote, col_vote) {
-            (Some(r), Some(c)) => (2.0 * r + c) / 3.0,
-            (Some(r), None) => r,
-            (None, Some(c)) => c,
-            (None, None) => 1.0,
+            (Some(r), Some(c)) => Some((2.0 * r + c) / 3.0),
+            (Some(r), None) => Some(r),
+            (None, Some(c)) => Some(c),
+            (None, None) => None,
         }
     }
+}
+
+/// What becomes of an untraced entry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decision {
+    /// Predicted visible.
+    Visible,
+    /// Predicted blocked.
+    Blocked,
+    /// Traced: its traced neighbours disagree (or there are none), so a vote would be a guess.
+    Trace,
+}
+
+/// The one rule from a vote (`None`: no traced neighbour) to a decision. With `boundary` (the
+/// shadow-boundary corrector), an entry is traced unless every traced neighbour agrees.
+pub fn decide(vote: Option<f32>, boundary: bool) -> Decision {
+    match vote {
+        Some(v) if !boundary || v <= 0.0 || v >= 1.0 => {
+            if v >= 0.5 {
+                Decision::Visible
+            } else {
+                Decision::Blocked
+            }
+        }
+        None if !boundary => Decision::Visible,
+        _ => Decision::Trace,
+    }
+}
+
+/// Step 5, the corrector (unless `boundary` is off): first the rows unlike their neighbours —
+/// those whose traced entries, each decided from the others (leave-one-out), are mispredicted
+/// by more than `row_threshold` of their U — have every untraced entry traced; then every
+/// untraced entry whose neighbours disagree is traced. Returns each remaining entry's vote (NaN
+/// on entries traced or zero).
+pub fn correct(
+    matrix: &mut Reduced,
+    predictor: &Predictor,
+    boundary: bool,
+    row_threshold: f64,
+) -> Vec<f32> {
+    let (m, n) = (matrix.m, matrix.n);
+    let mut unlike = vec![false; m];
+    if boundary {
+        let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
+        for j in 0..n {
+            for i in 0..m {
+                let k = matrix.at(i, j);
+                let seen = match matrix.state[k] {
+                    Entry::Visible => Decision::Visible,
+                    Entry::Blocked => Decision::Blocked,
+                    _ => continue,
+                };
+                let u = matrix.u[k] as f64;
+                let guess = decide(predictor.vote_of(matrix, i, j), true);
+                if guess != Decision::Trace && guess != seen {
+                    bad[i] += u;
+                }
+                all[i] += u;
+            }
+        }
+        for i in 0..m {
+            unlike[i] = bad[i] > row_threshold * all[i];
+        }
+    }
+    let mut votes = vec![f32::NAN; m * n];
+    let mut trace = Vec::new();
+    for j in 0..n {
+        for (i, &unlike) in unlike.iter().enumerate() {
+            let k = matrix.at(i, j);
+            if matrix.state[k] != Entry::Unknown {
+                continue;
+            }
+            let v = predictor.vote_of(matrix, i, j);
+            if unlike || decide(v, boundary) == Decision::Trace {
+                trace.push((i as u32, j as u32));
+            } else {
+                votes[k] = v.unwrap_or(1.0);
+            }
+        }
+    }
+    matrix.trace(&trace);
+    votes
 }
 
 /// Step 5's output, the matrices the separation works on.
@@ -153,8 +241,9 @@ pub struct Filled {
     pub traced: Vec<bool>,
 }
 
-/// Fill D and Q: every untraced entry predicted by `predictor`.
-pub fn fill(matrix: &Reduced, predictor: &Predictor) -> Filled {
+/// Fill D and Q: every untraced entry predicted from its vote in `votes` (from
+/// [`correct`]), or by `predictor` where that is NaN (entries held out after the votes).
+pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32]) -> Filled {
     let (m, n) = (matrix.m, matrix.n);
     let mut d = DMatrix::<f64>::zeros(m, n);
     let mut q = DMatrix::<f64>::zeros(m, n);
@@ -172,7 +261,11 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor) -> Filled {
                 }
                 Entry::Blocked => traced[k] = true,
                 Entry::Unknown => {
-                    let visible = predictor.vote(matrix, i, j) >= 0.5;
+                    let v = match votes[k] {
+                        v if v.is_nan() => predictor.vote(matrix, i, j),
+                        v => v,
+                    };
+                    let visible = v >= 0.5;
                     d[k] = if visible { u } else { 0.0 };
                     if u > 1e-6 * u_max {
                         q[k] = if visible { 1.0 / u } else { -1.0 / u };

@@ -1,18 +1,24 @@
 //! Step 4, sparse sampling: shadow rays for a random fraction ρ₀ of every column, then
 //! adaptive rounds for the columns whose prediction fails validation (methods.md §2.4).
 //!
-//! Each round draws, for every column still open, a fresh batch of untraced rows, predicts them
-//! from what is traced so far, then traces them: the share of wrong predictions is the column's
-//! validation error. A column within the threshold is done; one above it gets another ρ₀ of
-//! its rows, until a cap on its traced share or on the rounds. Easy slices stop after the first
-//! validation; columns that still fail are reported for the slice's repair.
+//! Each round draws, for every column still open, a fresh batch of untraced rows, decides them
+//! from what is traced so far by the same rule as the final prediction ([`decide`]: with the
+//! shadow-boundary corrector, an entry whose neighbours disagree would be traced, so it cannot
+//! be wrong), then traces them. The mispredicted share of the batch's unshadowed luminance is
+//! the column's validation error; the batch's mispredicted luminance per row, times the rows
+//! still untraced, is the column's estimated error, which the slice's flag and repair add up
+//! (in the units of the image: see [`SamplingReport::estimated_error`]). A column within the
+//! threshold is done; one above it gets another ρ₀ of its rows, until a cap on its traced share
+//! or on the rounds.
 //!
 //! [choice] Initial samples are stratified along the kd order (one random row per stratum), so
 //! that every stretch of the slice has a traced neighbour; columns with at most
-//! `exact_below` non-zero entries are traced whole.
+//! `exact_below` non-zero entries are traced whole. [choice] The validation error is weighted
+//! by U: counted in rows, it came in steps of 1/32 just above the 3 % threshold, so that one
+//! wrong row of a dim entry kept a column open.
 
 use super::matrix::{Entry, Reduced};
-use super::prediction::{Predictor, RowNeighbours};
+use super::prediction::{Decision, Predictor, RowNeighbours, decide};
 use super::slicing::RowKey;
 use crate::config::RecoveryParams;
 use crate::rng::Rng;
@@ -28,6 +34,26 @@ pub struct SamplingReport {
     pub worst_error: f32,
     /// Each column's last validation error (0 where nothing was left to predict).
     pub column_error: Vec<f32>,
+    /// Each column's estimated error (luminance) over its untraced entries: its last
+    /// validation batch's mispredicted U per row times the rows still untraced.
+    pub column_estimate: Vec<f64>,
+}
+
+impl SamplingReport {
+    /// The slice's estimated error over `radiance` (its pixels' summed luminance): Σ_j of the
+    /// columns' estimates / Σ L. It bounds the luminance-weighted mean relative error of the
+    /// slice's pixels, Σ_i |L̂_i − L_i| / Σ_i L_i, if every validation batch is representative
+    /// of its column.
+    pub fn estimated_error(&self, radiance: f64) -> f64 {
+        let e: f64 = self.column_estimate.iter().sum();
+        if radiance > 0.0 {
+            e / radiance
+        } else if e > 0.0 {
+            f64::INFINITY
+        } else {
+            0.0
+        }
+    }
 }
 
 /// One random row from each of `k` equal strata of `rows`.
@@ -71,9 +97,10 @@ pub fn sample(
         .filter(|&j| !matrix.unknown_rows(j).is_empty())
         .collect();
     let mut errors = vec![0.0f32; n];
+    let mut estimate = vec![0.0f64; n];
     while !open.is_empty() && (report.rounds as usize) < params.max_rounds {
         report.rounds += 1;
-        // Predict a fresh batch per open column from what is traced, then trace it.
+        // Decide a fresh batch per open column from what is traced, then trace it.
         let predictor = Predictor::new(matrix, keys, neighbours, nearby);
         let mut batch = Vec::new();
         let mut guesses = Vec::new();
@@ -82,31 +109,44 @@ pub fn sample(
             rng.shuffle(&mut rows);
             rows.truncate(params.validation_batch);
             for i in rows {
-                guesses.push(predictor.vote(matrix, i as usize, j) >= 0.5);
+                let vote = predictor.vote_of(matrix, i as usize, j);
+                guesses.push(decide(vote, params.boundary_tracing));
                 batch.push((i, j as u32));
             }
         }
         drop(predictor);
         matrix.trace(&batch);
-        let mut wrong = vec![(0u32, 0u32); n];
+        // Per column: mispredicted U, all U, rows of the batch.
+        let mut wrong = vec![(0.0f64, 0.0f64, 0u32); n];
         for (&(i, j), &guess) in batch.iter().zip(&guesses) {
-            let seen = matrix.state[matrix.at(i as usize, j as usize)] == Entry::Visible;
-            wrong[j as usize].0 += (seen != guess) as u32;
-            wrong[j as usize].1 += 1;
+            let k = matrix.at(i as usize, j as usize);
+            let seen = if matrix.state[k] == Entry::Visible {
+                Decision::Visible
+            } else {
+                Decision::Blocked
+            };
+            let u = matrix.u[k] as f64;
+            let w = &mut wrong[j as usize];
+            if guess != Decision::Trace && guess != seen {
+                w.0 += u;
+            }
+            w.1 += u;
+            w.2 += 1;
         }
         let mut more = Vec::new();
         let mut still_open = Vec::new();
         for &j in &open {
-            let (bad, all) = wrong[j];
-            errors[j] = if all > 0 {
-                bad as f32 / all as f32
+            let (bad, all, rows_in_batch) = wrong[j];
+            let rows = matrix.unknown_rows(j);
+            errors[j] = if all > 0.0 { (bad / all) as f32 } else { 0.0 };
+            estimate[j] = if rows_in_batch > 0 {
+                bad / rows_in_batch as f64 * rows.len() as f64
             } else {
                 0.0
             };
             if errors[j] <= params.validation_threshold {
                 continue;
             }
-            let rows = matrix.unknown_rows(j);
             let traced = nonzero[j] - rows.len();
             let capped = traced as f32 >= params.max_sample_rate * nonzero[j] as f32;
             if capped || report.rounds as usize == params.max_rounds {
@@ -125,5 +165,6 @@ pub fn sample(
     }
     report.worst_error = errors.iter().copied().fold(0.0, f32::max);
     report.column_error = errors;
+    report.column_estimate = estimate;
     report
 }
