@@ -134,3 +134,132 @@ fn debug_slices_image_is_written() {
             > 0
     );
 }
+
+/// A plane under a point light; with `rods`, thin rods above one quadrant cast shadows about
+/// a pixel wide, which sparse samples miss.
+fn rods_scene(dir: &std::path::Path, rods: bool) -> Scene {
+    let mut obj =
+        String::from("v -1.2 -1.2 0\nv 1.2 -1.2 0\nv 1.2 1.2 0\nv -1.2 1.2 0\nf 1 2 3 4\n");
+    if rods {
+        // Rods along y over x in (0.05, 1), y in (0.05, 1), at height 0.5, 0.01 wide.
+        for r in 0..8 {
+            let x = 0.05 + 0.12 * r as f64;
+            let v = 4 + 4 * r;
+            for (dx, y) in [(0.0, 0.05), (0.01, 0.05), (0.01, 1.0), (0.0, 1.0)] {
+                obj += &format!("v {} {y} 0.5\n", x + dx);
+            }
+            obj += &format!("f {} {} {} {}\n", v + 1, v + 2, v + 3, v + 4);
+        }
+    }
+    std::fs::write(dir.join("rods.obj"), obj).unwrap();
+    let toml = "seed = 3\n[camera]\nposition = [0, 0, 2.5]\ntarget = [0, 0, 0]\nup = [0, 1, 0]\n\
+                fov = 45\nresolution = [64, 64]\n[vpl]\ncount = 2000\nmax_depth = 1\n\
+                clamp_distance = 0.01\n[[mesh]]\nfile = \"rods.obj\"\n[mesh.material]\n\
+                name = \"grey\"\nkd = [0.5, 0.5, 0.5]\n[[point_light]]\nposition = [0, 0, 1]\n\
+                intensity = [1, 1, 1]\n";
+    let path = dir.join(if rods { "rods.toml" } else { "clean.toml" });
+    std::fs::write(&path, toml).unwrap();
+    manylights::scene::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Per slice: Σ |L̂ − L| / Σ L of its pixels against `reference` (luminance), the units of
+/// `slice_error_threshold`.
+fn slice_errors(r: &Rendered, reference: &Rendered) -> Vec<f64> {
+    use manylights::color::luminance;
+    let (labels, _) = r.groups.as_ref().unwrap();
+    let n = labels
+        .iter()
+        .copied()
+        .filter(|&l| l != u32::MAX)
+        .max()
+        .unwrap() as usize
+        + 1;
+    let (mut err, mut sum) = (vec![0.0; n], vec![0.0; n]);
+    for (k, &l) in labels.iter().enumerate() {
+        let (a, b) = (r.image.pixels[k], reference.image.pixels[k]);
+        err[l as usize] += (luminance(a) as f64 - luminance(b) as f64).abs();
+        sum[l as usize] += luminance(b) as f64;
+    }
+    err.iter()
+        .zip(&sum)
+        .map(|(e, s)| e / s.max(1e-30))
+        .collect()
+}
+
+#[test]
+fn flags_exactly_the_slices_whose_thin_shadows_the_samples_miss() {
+    let dir = common::temp_dir("rods");
+    let tracer_of = |s: &Scene| common::tracer(manylights::accel::Backend::Bvh, s);
+    // Sparse enough that the rods' shadows fall between samples; the corrector off, so that
+    // what the validation estimates is what the image shows.
+    let settings = |repair: bool| RenderSettings {
+        method: MethodKind::SamplingRecovery,
+        recovery: manylights::config::RecoveryParams {
+            sample_rate: 0.02,
+            boundary_tracing: false,
+            repair,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let s = rods_scene(&dir, true);
+    let tracer = tracer_of(&s);
+    let brute = common::render(&s, tracer.as_ref(), &common::brute());
+    let threshold = manylights::config::RecoveryParams::default().slice_error_threshold;
+    let report = |r: &Rendered| match &r.stats.diagnostics {
+        Diagnostics::SamplingRecovery(d) => d.clone(),
+        _ => panic!("sampling-recovery reports its diagnostics"),
+    };
+    // Unrepaired: the flag says which slices are wrong.
+    let raw = common::render(&s, tracer.as_ref(), &settings(false));
+    let raw_errors = slice_errors(&raw, &brute);
+    let d = report(&raw);
+    eprintln!("unrepaired slice errors {raw_errors:.4?}");
+    for r in &d.per_slice {
+        eprintln!("{r:?}");
+    }
+    let flagged: Vec<bool> = d.per_slice.iter().map(|r| r.failed).collect();
+    assert!(
+        flagged.iter().any(|&f| f),
+        "some slice under the rods fails"
+    );
+    for (s, (&f, &e)) in flagged.iter().zip(&raw_errors).enumerate() {
+        if e > 2.0 * threshold {
+            assert!(f, "slice {s} is {e:.4} off and not flagged");
+        }
+        if e < 0.5 * threshold {
+            assert!(!f, "slice {s} is {e:.4} off and flagged");
+        }
+    }
+    assert_eq!(d.repair_rays, 0);
+    // Repaired: the same slices flagged, each traced to under the threshold, rays reported.
+    let fixed = common::render(&s, tracer.as_ref(), &settings(true));
+    let d = report(&fixed);
+    let errors = slice_errors(&fixed, &brute);
+    eprintln!("repaired slice errors {errors:.4?}");
+    for (s, r) in d.per_slice.iter().enumerate() {
+        assert_eq!(r.failed, flagged[s], "slice {s}");
+        assert_eq!(r.repair_rays > 0, r.failed, "slice {s}: {r:?}");
+        assert!(
+            r.estimated_error_after_repair <= threshold,
+            "slice {s}: {r:?}"
+        );
+        if r.failed {
+            assert!(
+                errors[s] <= threshold,
+                "slice {s} still {:.4} off",
+                errors[s]
+            );
+        }
+    }
+    assert_eq!(
+        d.repair_rays,
+        d.per_slice.iter().map(|r| r.repair_rays).sum::<u64>()
+    );
+    assert!(d.repair_rays > 0);
+    // Without the rods nothing is flagged.
+    let clean = rods_scene(&dir, false);
+    let tracer = tracer_of(&clean);
+    let r = common::render(&clean, tracer.as_ref(), &settings(true));
+    assert_eq!(report(&r).failed_slices, 0);
+}

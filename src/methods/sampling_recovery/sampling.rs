@@ -5,9 +5,13 @@
 //! from what is traced so far by the same rule as the final prediction ([`decide`]: with the
 //! shadow-boundary corrector, an entry whose neighbours disagree would be traced, so it cannot
 //! be wrong), then traces them. The mispredicted share of the batch's unshadowed luminance is
-//! the column's validation error; the batch's mispredicted luminance per row, times the rows
-//! still untraced, is the column's estimated error, which the slice's flag and repair add up
-//! (in the units of the image: see [`SamplingReport::estimated_error`]). A column within the
+//! the column's validation error; the batches' mispredicted luminance per row, pooled over the
+//! rounds, times the rows still untraced, is the column's estimated error, which the slice's
+//! flag and repair add up (in the units of the image: see
+//! [`SamplingReport::estimated_error`]). [choice] Pooled, not the last batch's: the rounds stop
+//! when a batch looks good, so the last batch alone is biased low (on a test slice it said
+//! 1.2 % where the image was 7.4 % off); earlier batches, predicted from fewer samples, err on
+//! the safe side. A column within the
 //! threshold is done; one above it gets another ρ₀ of its rows, until a cap on its traced share
 //! or on the rounds.
 //!
@@ -34,8 +38,8 @@ pub struct SamplingReport {
     pub worst_error: f32,
     /// Each column's last validation error (0 where nothing was left to predict).
     pub column_error: Vec<f32>,
-    /// Each column's estimated error (luminance) over its untraced entries: its last
-    /// validation batch's mispredicted U per row times the rows still untraced.
+    /// Each column's estimated error (luminance) over its untraced entries: its validation
+    /// batches' mispredicted U per row, pooled over the rounds, times the rows still untraced.
     pub column_estimate: Vec<f64>,
 }
 
@@ -98,6 +102,8 @@ pub fn sample(
         .collect();
     let mut errors = vec![0.0f32; n];
     let mut estimate = vec![0.0f64; n];
+    // Per column, over every round: mispredicted U and validated rows.
+    let mut pooled = vec![(0.0f64, 0u32); n];
     while !open.is_empty() && (report.rounds as usize) < params.max_rounds {
         report.rounds += 1;
         // Decide a fresh batch per open column from what is traced, then trace it.
@@ -139,8 +145,11 @@ pub fn sample(
             let (bad, all, rows_in_batch) = wrong[j];
             let rows = matrix.unknown_rows(j);
             errors[j] = if all > 0.0 { (bad / all) as f32 } else { 0.0 };
-            estimate[j] = if rows_in_batch > 0 {
-                bad / rows_in_batch as f64 * rows.len() as f64
+            let p = &mut pooled[j];
+            p.0 += bad;
+            p.1 += rows_in_batch;
+            estimate[j] = if p.1 > 0 {
+                p.0 / p.1 as f64 * rows.len() as f64
             } else {
                 0.0
             };
