@@ -15,15 +15,16 @@
 //! them), [`shade`] (§2.8). [`SamplingRecovery::slice`] is the list of the steps.
 //!
 //! Parameters (with defaults, see [`RecoveryParams`]): α = 0.0015, slice size 1024, cut cap
-//! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %,
-//! 4 rounds, rank energy ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2.
+//! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %
+//! of a batch's U, 4 rounds, slice error threshold 2 %, row error threshold 2 %, rank energy
+//! ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2.
 //!
 //! Deviations from the paper (each file lists its own):
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
 //!   Cornell box stayed black); the N(j) walk is capped at 8 nodes each way;
-//! - α defaults to 0.0015, with validation batches of 32 and a 3 % threshold: measured at 256²
+//! - α defaults to 0.0015, with validation batches of 32 and a 3 % threshold (now of U): measured at 256²
 //!   with 10k VPLs, α = 0.01 leaves a clustering error 3.4× Lightcuts' on the Cornell box
 //!   (relative MSE 6.0e-6 against 1.75e-6 with every entry traced; 5.9e-7 at α = 0.003), and
 //!   on the two-dragon scene α = 0.003 leaves 1.5e-6 of Lightcuts' 1.8e-6 to prediction error;
@@ -36,8 +37,22 @@
 //!   slices, whose matrices are not exactly of low rank, the rank-r fit otherwise adds more
 //!   truncation error than it removes wrong predictions (measured per slice against traced
 //!   truth: it lowered the error only on the slices with several per cent of wrong predictions);
-//! - columns that fail validation after the last round are traced whole (the repair), and such
-//!   slices are flagged.
+//! - the paper's corrector of wrong predictions is the separation; ours, on by default, is the
+//!   shadow-boundary corrector ([`prediction::correct`]): an untraced entry whose traced
+//!   neighbours disagree (or that has none) is traced, and so is every untraced entry of a row
+//!   whose own traced entries its neighbours mispredict (> `row_error_threshold` of their U).
+//!   Measured on the stress scenes and the Cornell box (128², 10k VPLs, seed 1): it brought the
+//!   worst pixel from 8.3 to 0.74 (glossy), 4.4 to 0.54 (Cornell box), 2.2 to 0.98
+//!   (corner-light), 1.9 to 0.38 (many-lights), at 0–20 % more rays; the separation, tried
+//!   where validation shows noisy predictions and kept only where it predicts held-out entries
+//!   better, changed no pixel on any of them (`--no-separation` gives the same images), so the
+//!   chart decides for the boundary corrector. `--no-boundary-tracing` is its ablation switch;
+//! - the flag: each column's validation batches (pooled over the rounds) estimate its error in
+//!   luminance; a slice is flagged when the sum over its columns exceeds
+//!   `slice_error_threshold` (2 %) of its radiance — the luminance-weighted mean relative error
+//!   of its pixels, the image error's units. The repair traces its worst columns whole until
+//!   the estimate is under the threshold; the report gives the estimate before and after and
+//!   the repair's rays (`--no-repair`: ablation switch, in the stats JSON).
 
 pub mod cut;
 pub mod matrix;

@@ -6,8 +6,14 @@
 //! and h the slice's typical row spacing; when none of them is traced, the nearest traced rows
 //! in kd order stand in. Across the row: the traced entries of the columns in N(j) vote
 //! equally. The two directions' averages are blended 2 : 1 (rows are the same light seen from a
-//! nearby point, columns a similar light), and a vote ≥ ½ predicts visible. An entry with no
-//! traced neighbour is predicted visible.
+//! nearby point, columns a similar light), and a vote ≥ ½ predicts visible.
+//!
+//! [choice] The shadow-boundary corrector ([`correct`], on unless `--no-boundary-tracing`):
+//! an entry whose vote is strictly between 0 and 1 (its traced neighbours disagree) or that has
+//! no traced neighbour is traced, not guessed; a row whose traced entries are mispredicted
+//! from their neighbours (leave-one-out) by more than `row_error_threshold` of their U is
+//! traced whole. Without it an entry with no traced neighbour is predicted visible, which lit
+//! contact shadows and the ceiling behind lamps up to 40× brute force (issue 11).
 
 use nalgebra::DMatrix;
 
