@@ -43,7 +43,8 @@
 //!   whose own traced entries its neighbours mispredict (> `row_error_threshold` of their U).
 //!   Measured on the stress scenes and the Cornell box (128², 10k VPLs, seed 1): it brought the
 //!   worst pixel from 8.3 to 0.74 (glossy), 4.4 to 0.54 (Cornell box), 2.2 to 0.98
-//!   (corner-light), 1.9 to 0.38 (many-lights), at 0–20 % more rays; the separation, tried
+//!   (corner-light), 1.9 to 0.38 (many-lights), at 0–20 % more rays (without it at equal or
+//!   more rays, ρ₀ = 10 %, they stay 8.5, 4.2, 1.9, 1.8); the separation, tried
 //!   where validation shows noisy predictions and kept only where it predicts held-out entries
 //!   better, changed no pixel on any of them (`--no-separation` gives the same images), so the
 //!   chart decides for the boundary corrector. `--no-boundary-tracing` is its ablation switch;
