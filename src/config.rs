@@ -258,9 +258,12 @@ pub struct RecoveryParams {
     /// The separation stops when XY changes by less than this (relative) between iterations.
     #[arg(long, default_value_t = 1e-2, value_parser = within::<f64>(Range::open_closed(0.0, 1.0)))]
     pub tolerance: f64,
-    /// Whether the separation runs. `--no-separation` skips it and shades the predicted
-    /// entries as they are: an ablation switch, recorded with the parameters in the stats JSON.
-    #[arg(long = "no-separation", action = clap::ArgAction::SetFalse)]
+    /// Whether the paper's matrix separation runs (on the slices whose validation shows
+    /// noisy predictions, kept where it predicts held-out entries better). Off by default:
+    /// after the shadow-boundary corrector it changed no pixel of any stress scene or the
+    /// Cornell box and took 29–55 % of the time where it ran (see
+    /// `methods/sampling_recovery/mod.rs`). Recorded with the parameters in the stats JSON.
+    #[arg(long = "separation", action = clap::ArgAction::SetTrue)]
     pub separation: bool,
     /// Separate only slices whose expected wrong-prediction energy (validation error × U² of
     /// the untraced entries) exceeds this share of ‖D‖².

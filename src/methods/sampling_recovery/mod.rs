@@ -46,8 +46,11 @@
 //!   (corner-light), 1.9 to 0.38 (many-lights), at 0–20 % more rays (without it at equal or
 //!   more rays, ρ₀ = 10 %, they stay 8.5, 4.2, 1.9, 1.8); the separation, tried
 //!   where validation shows noisy predictions and kept only where it predicts held-out entries
-//!   better, changed no pixel on any of them (`--no-separation` gives the same images), so the
-//!   chart decides for the boundary corrector. `--no-boundary-tracing` is its ablation switch;
+//!   better, changed no pixel on any of them (without it, the same images), so the chart
+//!   decides for the boundary corrector. `--no-boundary-tracing` is its ablation switch;
+//! - so the separation is off by default (`--separation` runs it): at the scenes' own
+//!   settings it took 30 % of the method's time on the Cornell box, 29 % on glossy and 55 % on
+//!   corner-light (the others had no noisy slice) and was chosen on no slice;
 //! - the flag: each column's validation batches (pooled over the rounds) estimate its error in
 //!   luminance; a slice is flagged when the sum over its columns exceeds
 //!   `slice_error_threshold` (2 %) of its radiance — the luminance-weighted mean relative error

@@ -154,6 +154,56 @@ impl<'a> Predictor<'a> {
     }
 }
 
+impl Predictor<'_> {
+    /// Whether the traced neighbours of entry (i, j) — those [`Predictor::vote_of`] counts,
+    /// in both directions — all agree: `Some(true)` all visible, `Some(false)` all blocked,
+    /// `None` when they disagree or there are none. Exactly the entries whose vote is 1 or 0,
+    /// found without weights and stopping at the first disagreement: the corrector needs no
+    /// more (an entry it does not trace has a vote of 0 or 1).
+    pub fn agree(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
+        let mut seen: Option<bool> = None;
+        let mut meet = |e: Entry| -> bool {
+            let visible = match e {
+                Entry::Visible => true,
+                Entry::Blocked => false,
+                _ => return true,
+            };
+            match seen {
+                Some(v) if v != visible => false,
+                _ => {
+                    seen = Some(visible);
+                    true
+                }
+            }
+        };
+        let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + matrix.m];
+        let mut any_near = false;
+        for &(r, _) in &self.neighbours.lists[i] {
+            let e = column[r as usize];
+            any_near |= e.is_sampled();
+            if !meet(e) {
+                return None;
+            }
+        }
+        if !any_near {
+            let rows = &self.sampled[j];
+            let at = rows.partition_point(|&r| (r as usize) < i);
+            for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
+                if r as usize != i && !meet(column[r as usize]) {
+                    return None;
+                }
+            }
+        }
+        let (lo, hi) = self.nearby[j];
+        for k in (lo as usize..=hi as usize).filter(|&k| k != j) {
+            if !meet(matrix.state[matrix.at(i, k)]) {
+                return None;
+            }
+        }
+        seen
+    }
+}
+
 /// What becomes of an untraced entry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Decision {
@@ -205,7 +255,11 @@ pub fn correct(
                     _ => continue,
                 };
                 let u = matrix.u[k] as f64;
-                let guess = decide(predictor.vote_of(matrix, i, j), true);
+                let guess = match predictor.agree(matrix, i, j) {
+                    Some(true) => Decision::Visible,
+                    Some(false) => Decision::Blocked,
+                    None => Decision::Trace,
+                };
                 if guess != Decision::Trace && guess != seen {
                     bad[i] += u;
                 }
@@ -224,8 +278,16 @@ pub fn correct(
             if matrix.state[k] != Entry::Unknown {
                 continue;
             }
-            let v = predictor.vote_of(matrix, i, j);
-            if unlike || decide(v, boundary) == Decision::Trace {
+            if unlike {
+                trace.push((i as u32, j as u32));
+                continue;
+            }
+            // With the corrector only unanimous entries stay untraced, and their vote is 0 or 1.
+            let v = match boundary {
+                true => predictor.agree(matrix, i, j).map(|v| if v { 1.0 } else { 0.0 }),
+                false => predictor.vote_of(matrix, i, j),
+            };
+            if decide(v, boundary) == Decision::Trace {
                 trace.push((i as u32, j as u32));
             } else {
                 votes[k] = v.unwrap_or(1.0);
