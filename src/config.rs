@@ -320,6 +320,9 @@ pub struct RenderSettings {
     pub lightslice: LightSliceParams,
     /// Parameters of Matrix Row-Column Sampling.
     pub mrcs: MrcsParams,
+    /// Side of the frame's grid tiles in pixels (default [`crate::tiles::DEFAULT_TILE_SIZE`]):
+    /// each tile is rendered as its own problem, so any share of them renders the same pixels.
+    pub tile_size: u32,
 }
 
 impl Default for RenderSettings {
@@ -333,6 +336,7 @@ impl Default for RenderSettings {
             max_memory: crate::memory::default_limit(),
             lightslice: LightSliceParams::default(),
             mrcs: MrcsParams::default(),
+            tile_size: crate::tiles::DEFAULT_TILE_SIZE,
         }
     }
 }
@@ -344,6 +348,13 @@ impl RenderSettings {
             return Err(Error::Param(format!(
                 "spp must be in {SPPS}, got {}",
                 self.spp
+            )));
+        }
+        if !crate::tiles::TILE_SIZES.contains(self.tile_size as f64) {
+            return Err(Error::Param(format!(
+                "the tile size must be in {}, got {}",
+                crate::tiles::TILE_SIZES,
+                self.tile_size
             )));
         }
         check_fields("Lightcuts and MDLC", &self.cuts)?;
@@ -441,6 +452,9 @@ pub struct RenderConfig {
     pub exposure: f32,
     /// The slice debug PNG to write, if any (sampling-recovery).
     pub debug_slices: Option<PathBuf>,
+    /// Render only this share of the frame's tiles and write a part ([`crate::tiles`]): the
+    /// EXR `out` and the stats JSON `stats`, nothing else.
+    pub tile: Option<crate::tiles::Share>,
 }
 
 /// The largest exposure magnitude, in stops: f32's exponent range (2⁻¹²⁶ … 2¹²⁸), beyond
@@ -483,6 +497,24 @@ impl RenderConfig {
                  method is {}: choose one of those or drop --debug-slices",
                 self.settings.method
             )));
+        }
+        if let Some(share) = self.tile {
+            let extra = [
+                ("--png", self.png.is_some()),
+                ("--heatmap", self.heatmap.is_some()),
+                ("--debug-slices", self.debug_slices.is_some()),
+            ];
+            if let Some((flag, _)) = extra.iter().find(|(_, given)| *given) {
+                return Err(Error::Param(format!(
+                    "--tile {share} writes a part (its EXR and stats JSON) for `merge`, which \
+                     writes the frame's PNG and heatmaps: drop {flag}"
+                )));
+            }
+            if self.stats.is_none() {
+                return Err(Error::Param(format!(
+                    "--tile {share}: a part needs its stats JSON, which merge reads"
+                )));
+            }
         }
         let cut = self
             .heatmap

@@ -13,6 +13,7 @@ use crate::camera::Camera;
 use crate::offset::surface_point;
 use crate::rng::{Domain, Rng};
 use crate::scene::{Bounds, Scene};
+use crate::tiles::Rect;
 
 /// A primary hit: position, viewer-facing normal, direction to the eye, material, pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -79,10 +80,16 @@ fn sample_offsets(spp: u32, rng: &mut Rng) -> Vec<(f32, f32)> {
 
 /// Every primary ray of the image, in pixel order, with its pixel index.
 pub fn primary_rays(camera: &Camera, spp: u32, seed: u64) -> Vec<(u32, Ray)> {
-    let (w, h) = (camera.width, camera.height);
-    (0..w * h)
-        .into_par_iter()
-        .flat_map_iter(|pixel| {
+    let all: Vec<u32> = (0..camera.width * camera.height).collect();
+    primary_rays_of(camera, spp, seed, &all)
+}
+
+/// The primary rays of `pixels` (indices `y · width + x`), in that order.
+fn primary_rays_of(camera: &Camera, spp: u32, seed: u64, pixels: &[u32]) -> Vec<(u32, Ray)> {
+    let w = camera.width;
+    pixels
+        .par_iter()
+        .flat_map_iter(|&pixel| {
             let mut rng = Rng::new(seed, Domain::Pixel, pixel as u64);
             let (x, y) = (pixel % w, pixel / w);
             sample_offsets(spp, &mut rng)
@@ -92,10 +99,32 @@ pub fn primary_rays(camera: &Camera, spp: u32, seed: u64) -> Vec<(u32, Ray)> {
         .collect()
 }
 
-/// Trace the primary rays and build the gather points.
+/// Trace the primary rays of the whole image and build the gather points.
 pub fn generate(scene: &Scene, tracer: &dyn Tracer, spp: u32, seed: u64) -> GatherPoints {
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let frame = Rect {
+        x: 0,
+        y: 0,
+        width: w,
+        height: h,
+    };
+    generate_in(scene, tracer, spp, seed, frame)
+}
+
+/// Trace the primary rays of the pixels of `rect` and build their gather points, in pixel
+/// order (row by row of the rectangle). A pixel's samples depend on the seed and the pixel
+/// only, so a rectangle's points are those of the whole image that fall in it. `emitted`
+/// covers the whole image (zero outside `rect`).
+pub fn generate_in(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    spp: u32,
+    seed: u64,
+    rect: Rect,
+) -> GatherPoints {
     let camera = Camera::new(&scene.camera);
-    let rays = primary_rays(&camera, spp, seed);
+    let pixels: Vec<u32> = rect.pixels(camera.width).collect();
+    let rays = primary_rays_of(&camera, spp, seed, &pixels);
     let weight = 1.0 / spp as f32;
     const BATCH: usize = 256;
     // Per batch of rays: its gather points and the (pixel, emitted radiance) it saw.

@@ -13,7 +13,8 @@
 //! 8. [`film`], [`output`], [`stats`]: pixels, EXR/PNG files and the stats JSON;
 //!    [`report`]: error metrics against a reference.
 //!
-//! [`render::run`] strings these together, after [`memory`] has estimated what the render
+//! [`render::run`] strings these together, tile by tile of a fixed grid ([`tiles`], so that a
+//! share of the tiles rendered elsewhere merges into the same frame), after [`memory`] has estimated what the render
 //! needs; [`verify`] cross-checks the back ends on a render's rays and [`bench`] times them;
 //! [`evaluate`] runs suites of scenes × methods × quality ladders against cached references
 //! and reports speed against accuracy.
@@ -44,6 +45,7 @@ pub mod output;
 pub mod stats;
 pub mod report;
 pub mod memory;
+pub mod tiles;
 pub mod render;
 pub mod verify;
 pub mod bench;

@@ -38,6 +38,40 @@ enum Command {
     /// path-traced) references; write CSV, JSON, charts, the equal-quality and stability
     /// tables, a side-by-side figure and index.html.
     Evaluate(EvaluateArgs),
+    /// Merge the parts written by `render --tile I/N` into the frame: check that they come
+    /// from the same scene file and settings and cover every tile once, then write the EXR,
+    /// PNG, heatmaps and one stats JSON (times and rays summed, per-tile figures kept). The
+    /// pixels are those of a single-process render, bit for bit.
+    Merge(MergeArgs),
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// The parts' EXRs (each with its stats JSON beside it, same name with .json).
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Linear EXR of the frame to write.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// Tonemapped sRGB PNG to write [default: the EXR's path with .png].
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Do not write the PNG.
+    #[arg(long, conflicts_with = "png")]
+    no_png: bool,
+    /// Stats JSON to write [default: the EXR's path with .json].
+    #[arg(long)]
+    stats: Option<PathBuf>,
+    /// Heatmap PNG of shadow rays per pixel (cut methods add <name>-cut.png) [default: the
+    /// EXR's path with -rays.png].
+    #[arg(long)]
+    heatmap: Option<PathBuf>,
+    /// Do not write heatmaps.
+    #[arg(long, conflicts_with = "heatmap")]
+    no_heatmap: bool,
+    /// PNG exposure in stops, finite and within ±128.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    exposure: f32,
 }
 
 #[derive(Args)]
@@ -126,6 +160,12 @@ struct MethodArgs {
     lightslice: LightSliceParams,
     #[command(flatten)]
     mrcs: MrcsParams,
+    /// Side in pixels of the frame's grid tiles, each rendered as its own problem (its own
+    /// slices, rows and random streams), so that any share of them (--tile) renders the same
+    /// pixels; a frame no larger than one tile renders as a whole.
+    #[arg(long, default_value_t = manylights::tiles::DEFAULT_TILE_SIZE,
+          value_parser = within::<u32>(manylights::tiles::TILE_SIZES))]
+    tile_size: u32,
 }
 
 impl MethodArgs {
@@ -141,6 +181,7 @@ impl MethodArgs {
             lightslice: self.lightslice,
             mrcs: self.mrcs,
             max_memory: scene.max_memory(),
+            tile_size: self.tile_size,
         };
         settings.check()?;
         Ok(settings)
@@ -260,6 +301,12 @@ struct RenderArgs {
     /// PNG exposure in stops, finite and within ±128 (the EXR is always linear and unscaled).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     exposure: f32,
+    /// Render only share I of N (0 ≤ I < N) of the frame's grid tiles (those whose index is I
+    /// modulo N) and write a part for `merge`: the EXR (one layer per tile at its place in the
+    /// frame) and the stats JSON beside it, with the scene file's hash, the settings and the
+    /// tiles. No PNG or heatmap: merge writes those.
+    #[arg(long, value_name = "I/N")]
+    tile: Option<manylights::tiles::Share>,
 }
 
 #[derive(Args)]
@@ -275,7 +322,13 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
     let out = args
         .out
         .unwrap_or_else(|| output::default_exr(&args.scene.scene, args.method));
-    let png = (!args.no_png).then(|| args.png.unwrap_or_else(|| output::png_beside(&out)));
+    // A part (--tile) writes only its EXR and stats; an explicit --png or --heatmap is refused.
+    let part = args.tile.is_some();
+    let png = match (args.no_png, args.png) {
+        (true, _) => None,
+        (false, Some(p)) => Some(p),
+        (false, None) => (!part).then(|| output::png_beside(&out)),
+    };
     let stats = Some(args.stats.unwrap_or_else(|| output::stats_beside(&out)));
     let settings = args.params.settings(args.method, &args.scene)?;
     let config = RenderConfig {
@@ -287,13 +340,14 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         out: out.clone(),
         png: png.clone(),
         stats: stats.clone(),
-        heatmap: if args.no_heatmap {
-            None
-        } else {
-            Some(args.heatmap.unwrap_or_else(|| output::heatmap_beside(&out)))
+        heatmap: match (args.no_heatmap, args.heatmap) {
+            (true, _) => None,
+            (false, Some(p)) => Some(p),
+            (false, None) => (!part).then(|| output::heatmap_beside(&out)),
         },
         exposure: args.exposure,
         debug_slices: args.debug_slices,
+        tile: args.tile,
     };
     let rendered = render::run(&config)?;
     let s = &rendered.stats;
@@ -322,6 +376,72 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         );
         eprintln!("wrote {}", written.join(", "));
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge(args: MergeArgs) -> Result<ExitCode> {
+    if !(args.exposure.is_finite() && args.exposure.abs() <= config::MAX_EXPOSURE) {
+        bail!(
+            "--exposure must be a finite number of stops within ±{}, got {}",
+            config::MAX_EXPOSURE,
+            args.exposure
+        );
+    }
+    let png = (!args.no_png).then(|| args.png.unwrap_or_else(|| output::png_beside(&args.out)));
+    let stats = args
+        .stats
+        .unwrap_or_else(|| output::stats_beside(&args.out));
+    let heatmap = (!args.no_heatmap).then(|| {
+        args.heatmap
+            .unwrap_or_else(|| output::heatmap_beside(&args.out))
+    });
+    let cut = heatmap.as_deref().map(output::cut_heatmap_beside);
+    let mut outputs: Vec<(&str, &Path)> = vec![("--out", &args.out), ("--stats", &stats)];
+    outputs.extend(png.as_deref().map(|p| ("--png", p)));
+    outputs.extend(heatmap.as_deref().map(|p| ("--heatmap", p)));
+    outputs.extend(
+        cut.as_deref()
+            .map(|p| ("the cut-size heatmap (beside --heatmap)", p)),
+    );
+    output::prepare(&outputs)?;
+    // No output may overwrite a part that is being read.
+    for part in &args.parts {
+        for file in [part.clone(), output::stats_beside(part)] {
+            let Ok(known) = std::fs::canonicalize(&file) else {
+                continue;
+            };
+            if let Some((flag, _)) = outputs
+                .iter()
+                .find(|(_, o)| std::fs::canonicalize(o).is_ok_and(|o| o == known))
+            {
+                bail!(
+                    "{flag} would overwrite {}, which is one of the parts",
+                    file.display()
+                );
+            }
+        }
+    }
+    let merged = manylights::tiles::merge(&args.parts)?;
+    let image = &merged.pixels.image;
+    let (w, h) = (image.width, image.height);
+    output::write_exr(&args.out, image)?;
+    if let Some(p) = &png {
+        output::write_png(p, image, args.exposure)?;
+    }
+    if let Some(p) = &heatmap {
+        output::write_heatmap(p, w, h, &merged.pixels.shadow_rays, None)?;
+        if let (Some(c), Some(cuts)) = (&cut, &merged.pixels.cut_size) {
+            output::write_heatmap(c, w, h, cuts, None)?;
+        }
+    }
+    output::write_json(&stats, &merged.stats)?;
+    let mut written = vec![args.out.display().to_string(), stats.display().to_string()];
+    written.extend(png.iter().map(|p| p.display().to_string()));
+    eprintln!(
+        "merged {} part(s) into {w}x{h}; wrote {}",
+        args.parts.len(),
+        written.join(", ")
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -538,6 +658,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Tracers(a)) => bench_tracers(a),
         Command::Bench(BenchCommand::Methods(a)) => bench_methods(*a),
         Command::Evaluate(a) => evaluate(a),
+        Command::Merge(a) => merge(a),
     };
     match result {
         Ok(code) => code,

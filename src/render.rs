@@ -8,12 +8,15 @@ use crate::film::Image;
 use crate::gather;
 use crate::light_tree::LightTree;
 use crate::memory::Estimate;
-use crate::methods::{Context, Method, MethodKind, MethodOutput};
+use crate::methods::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::output;
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
 use crate::shading::Shading;
-use crate::stats::{self, RayCounts, RayRates, RenderStats, Stages, Summary, timed};
+use crate::stats::{
+    self, Phase, RayCounts, RayRates, RenderStats, Stages, Summary, TileStats, timed,
+};
+use crate::tiles::{self, Grid};
 use crate::vpl;
 
 /// Most gather points (pixels × samples per pixel) in one render.
@@ -35,11 +38,25 @@ pub struct Rendered {
     pub groups: Option<(Vec<u32>, Vec<u32>)>,
 }
 
-/// Render `scene` with `tracer`: gather points, VPLs, the light tree, the method, the film.
+/// Render `scene` with `tracer`: the VPLs and the light tree, then every grid tile of the
+/// frame ([`crate::tiles`]) as its own problem: its gather points, the method, the film.
 pub fn render_scene(
     scene: &Scene,
     tracer: &dyn Tracer,
     settings: &RenderSettings,
+) -> Result<Rendered> {
+    let grid = Grid::of(scene, settings);
+    render_tiles(scene, tracer, settings, &grid.all())
+}
+
+/// Render the grid tiles `tiles` of `scene`'s frame (the rest of the image stays black): what
+/// [`render_scene`] does for every tile, and `render --tile I/N` for a share of them. A tile's
+/// pixels are the same whichever other tiles are rendered with it.
+pub fn render_tiles(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    settings: &RenderSettings,
+    tiles: &[usize],
 ) -> Result<Rendered> {
     check_before_work(scene, Some(tracer.backend()), settings)?;
     // d_min (probed with a few camera rays) decides whether the scene's numbers can give a
@@ -48,11 +65,9 @@ pub fn render_scene(
     scene.check_radiance(shading.clamp_distance())?;
     let progress = Progress::new(settings.progress);
     let method = settings.method.instance(settings);
+    let grid = Grid::of(scene, settings);
     let mut stages = Stages::default();
 
-    let gather = timed(&mut stages.gather_points, || {
-        gather::generate(scene, tracer, settings.spp, scene.seed)
-    });
     let vpls = timed(&mut stages.vpls, || match method.needs_vpls() {
         true => generate_vpls(scene, tracer, &progress),
         false => vpl::VplSet::default(),
@@ -63,30 +78,60 @@ pub fn render_scene(
             .needs_tree()
             .then(|| LightTree::build(&vpls.vpls, settings.cuts.tree, c, scene.seed))
     });
-    let ctx = Context {
-        scene,
-        tracer,
-        gather: &gather,
-        vpls: &vpls.vpls,
-        tree: tree.as_ref(),
-        shading,
-        seed: scene.seed,
-        progress: &progress,
-    };
-    let out = timed(&mut stages.method, || method.render(&ctx))?;
-
-    let film = Film::develop(scene, &gather, &out);
+    let mut film = Film::new(scene.camera.width, scene.camera.height);
+    let mut frame = Frame::default();
+    for &index in tiles {
+        let rect = grid.rect(index);
+        let mut tile = TileStats {
+            index,
+            rect,
+            seed: tiles::tile_seed(scene.seed, index),
+            ..TileStats::default()
+        };
+        // Each tile on its own: its gather points, its share of the frame's budgets, its seed.
+        let gather = timed(&mut tile.gather_seconds, || {
+            gather::generate_in(scene, tracer, settings.spp, scene.seed, rect)
+        });
+        let tile_settings = tiles::settings_for(settings, &grid, rect);
+        let ctx = Context {
+            scene,
+            tracer,
+            gather: &gather,
+            vpls: &vpls.vpls,
+            tree: tree.as_ref(),
+            shading,
+            seed: tile.seed,
+            progress: &progress,
+        };
+        let tile_method = tile_settings.method.instance(&tile_settings);
+        let out = timed(&mut tile.method_seconds, || tile_method.render(&ctx))?;
+        stages.gather_points += tile.gather_seconds;
+        stages.method += tile.method_seconds;
+        film.add(rect, &gather, &out);
+        tile.gather_points = gather.points.len();
+        tile.rays = RayCounts {
+            primary: gather.primary_rays,
+            vpl_path: 0,
+            shadow: out.shadow_rays.iter().map(|&r| r as u64).sum(),
+            matrix: out.matrix_rays,
+        };
+        tile.method_phases = out.phases;
+        tile.diagnostics = out.diagnostics;
+        frame.add(&tile);
+        frame.tiles.push(tile);
+    }
+    film.finish();
     let warnings = warnings(
         scene,
         settings,
-        &gather,
+        &frame,
         &vpls,
         &shading,
         method.as_ref(),
         &film,
     );
     let stats = RenderStats::of(
-        scene, tracer, settings, &gather, &vpls, stages, out, &film, warnings,
+        scene, tracer, settings, frame, &vpls, stages, &film, warnings,
     );
     Ok(Rendered {
         image: film.image,
@@ -107,6 +152,34 @@ fn generate_vpls(scene: &Scene, tracer: &dyn Tracer, progress: &Progress) -> vpl
     vpls
 }
 
+/// The tiles' figures added up.
+#[derive(Default)]
+struct Frame {
+    /// Gather points of every tile.
+    gather_points: usize,
+    /// Rays of every tile.
+    rays: RayCounts,
+    /// The method's steps, summed by name in the order first seen.
+    phases: Vec<Phase>,
+    /// Every tile.
+    tiles: Vec<TileStats>,
+}
+
+impl Frame {
+    fn add(&mut self, tile: &TileStats) {
+        self.gather_points += tile.gather_points;
+        self.rays.primary += tile.rays.primary;
+        self.rays.shadow += tile.rays.shadow;
+        self.rays.matrix += tile.rays.matrix;
+        for p in &tile.method_phases {
+            match self.phases.iter_mut().find(|q| q.name == p.name) {
+                Some(q) => q.seconds += p.seconds,
+                None => self.phases.push(p.clone()),
+            }
+        }
+    }
+}
+
 /// What a method's per-gather-point output becomes per pixel.
 struct Film {
     /// The image, non-finite pixels written black.
@@ -117,31 +190,61 @@ struct Film {
     shadow_rays: Vec<u64>,
     /// Cut size per pixel, for cut methods.
     cut_size: Option<Vec<u64>>,
-    /// Each pixel's slice (of its first gather point) and the flagged slices.
+    /// Each pixel's slice (of its first gather point) and the flagged slices, numbered on
+    /// from tile to tile.
     groups: Option<(Vec<u32>, Vec<u32>)>,
+    /// The next tile's first slice number.
+    next_group: u32,
 }
 
 impl Film {
-    fn develop(scene: &Scene, gather: &gather::GatherPoints, out: &MethodOutput) -> Self {
-        let (w, h) = (scene.camera.width, scene.camera.height);
-        let mut image = Image::from_gather(w, h, gather, &out.radiance);
-        let nonfinite = image.sanitize();
-        let cut_size =
-            (!out.cut_size.is_empty()).then(|| Image::per_pixel_sum(w, h, gather, &out.cut_size));
-        let groups = (!out.point_labels.is_empty()).then(|| {
-            let mut per_pixel = vec![u32::MAX; w as usize * h as usize];
-            for (gp, &label) in gather.points.iter().zip(&out.point_labels).rev() {
-                per_pixel[gp.pixel as usize] = label;
-            }
-            (per_pixel, out.flagged_labels.clone())
-        });
+    fn new(w: u32, h: u32) -> Self {
         Self {
-            image,
-            nonfinite,
-            shadow_rays: Image::per_pixel_sum(w, h, gather, &out.shadow_rays),
-            cut_size,
-            groups,
+            image: Image::new(w, h),
+            nonfinite: (0, None),
+            shadow_rays: vec![0; w as usize * h as usize],
+            cut_size: None,
+            groups: None,
+            next_group: 0,
         }
+    }
+
+    /// Develop tile `rect`: its pixels' emitted light plus the weighted radiance of their
+    /// gather points, summed in order.
+    fn add(&mut self, rect: tiles::Rect, gather: &gather::GatherPoints, out: &MethodOutput) {
+        let n = self.shadow_rays.len();
+        for p in rect.pixels(self.image.width) {
+            self.image.pixels[p as usize] = gather.emitted[p as usize];
+        }
+        for (gp, l) in gather.points.iter().zip(&out.radiance) {
+            self.image.pixels[gp.pixel as usize] += *l * gp.weight;
+        }
+        for (gp, &c) in gather.points.iter().zip(&out.shadow_rays) {
+            self.shadow_rays[gp.pixel as usize] += c as u64;
+        }
+        if !out.cut_size.is_empty() {
+            let cut = self.cut_size.get_or_insert_with(|| vec![0; n]);
+            for (gp, &c) in gather.points.iter().zip(&out.cut_size) {
+                cut[gp.pixel as usize] += c as u64;
+            }
+        }
+        if !out.point_labels.is_empty() {
+            let base = self.next_group;
+            let (per_pixel, flagged) = self
+                .groups
+                .get_or_insert_with(|| (vec![u32::MAX; n], Vec::new()));
+            for (gp, &label) in gather.points.iter().zip(&out.point_labels).rev() {
+                per_pixel[gp.pixel as usize] = base + label;
+            }
+            flagged.extend(out.flagged_labels.iter().map(|l| base + l));
+            let top = out.point_labels.iter().max().map_or(0, |m| m + 1);
+            self.next_group = base + top;
+        }
+    }
+
+    /// Write non-finite pixels black, counting them.
+    fn finish(&mut self) {
+        self.nonfinite = self.image.sanitize();
     }
 }
 
@@ -149,7 +252,7 @@ impl Film {
 fn warnings(
     scene: &Scene,
     settings: &RenderSettings,
-    gather: &gather::GatherPoints,
+    frame: &Frame,
     vpls: &vpl::VplSet,
     shading: &Shading,
     method: &dyn Method,
@@ -163,7 +266,7 @@ fn warnings(
                 .into(),
         );
     }
-    if gather.points.is_empty() {
+    if frame.gather_points == 0 {
         warnings.push("no primary ray hit the scene: the image is black (check the camera)".into());
     }
     warnings.extend(vpls.warnings.iter().cloned());
@@ -176,7 +279,7 @@ fn warnings(
             "{n} pixel(s) were not finite and are written black (first at x = {x}, y = {y})"
         ));
     }
-    if !gather.points.is_empty() && film.image.pixels.iter().all(|p| *p == glam::Vec3::ZERO) {
+    if frame.gather_points > 0 && film.image.pixels.iter().all(|p| *p == glam::Vec3::ZERO) {
         warnings.push(scene.black_image_warning());
     }
     warnings
@@ -189,10 +292,9 @@ impl RenderStats {
         scene: &Scene,
         tracer: &dyn Tracer,
         settings: &RenderSettings,
-        gather: &gather::GatherPoints,
+        frame: Frame,
         vpls: &vpl::VplSet,
         stages: Stages,
-        out: MethodOutput,
         film: &Film,
         warnings: Vec<String>,
     ) -> Self {
@@ -208,7 +310,7 @@ impl RenderStats {
             width: scene.camera.width,
             height: scene.camera.height,
             spp: settings.spp,
-            gather_points: gather.points.len(),
+            gather_points: frame.gather_points,
             triangles: scene.triangles.len(),
             vpls: vpls.vpls.len(),
             emitter_vpls: vpls.emitter_count,
@@ -216,24 +318,32 @@ impl RenderStats {
             vpl_paths: vpls.paths,
             total_seconds: stages.total(),
             rays_per_second: RayRates {
-                primary: rate(gather.primary_rays, stages.gather_points),
+                primary: rate(frame.rays.primary, stages.gather_points),
                 vpl_path: rate(vpls.rays, stages.vpls),
                 shadow: rate(shadow, stages.method),
             },
             stages,
-            method_phases: out.phases,
+            method_phases: frame.phases,
             rays: RayCounts {
-                primary: gather.primary_rays,
+                primary: frame.rays.primary,
                 vpl_path: vpls.rays,
                 shadow,
-                matrix: out.matrix_rays,
+                matrix: frame.rays.matrix,
             },
             shadow_rays_per_pixel: summary(&film.shadow_rays),
             cut_size_per_pixel: film.cut_size.as_deref().map(summary),
             peak_memory_bytes: stats::peak_memory_bytes(),
             nonfinite_pixels: film.nonfinite.0,
             warnings,
-            diagnostics: out.diagnostics,
+            diagnostics: Diagnostics::merge(
+                frame
+                    .tiles
+                    .iter()
+                    .map(|t| (t.diagnostics.clone(), t.gather_points))
+                    .collect(),
+            ),
+            tile_size: settings.tile_size,
+            tiles: frame.tiles,
         }
     }
 }
@@ -258,29 +368,79 @@ pub fn check_before_work(
     Estimate::of(scene, settings, backend, rayon::current_num_threads()).check(settings.max_memory)
 }
 
-/// Load the scene, render it with the configured back end and threads, and write the outputs.
-/// Every setting and output path is checked first, and the memory estimate before the tracer
-/// is built.
+/// Load the scene, render it with the configured back end and threads, and write the outputs
+/// (with `config.tile`, only that share of the tiles, written as a part for
+/// [`tiles::merge`]). Every setting and output path is checked first, and the memory estimate
+/// and the share before the tracer is built.
 pub fn run(config: &RenderConfig) -> Result<Rendered> {
     config.check()?;
     let pool = thread_pool(config.threads)?;
     pool.install(|| {
         let mut load = 0.0;
-        let scene = timed(&mut load, || -> Result<Scene> {
+        let (scene, tiles) = timed(&mut load, || -> Result<(Scene, Vec<usize>)> {
             let mut scene = scene::load_limited(&config.scene, config.settings.max_memory)?;
             config.overrides.apply(&mut scene)?;
             check_before_work(&scene, Some(config.backend), &config.settings)?;
-            Ok(scene)
+            let grid = Grid::of(&scene, &config.settings);
+            let tiles = match config.tile {
+                Some(share) => grid.share(share)?,
+                None => grid.all(),
+            };
+            Ok((scene, tiles))
         })?;
         let mut build = 0.0;
         let tracer = timed(&mut build, || accel::build(config.backend, &scene))?;
-        let mut rendered = render_scene(&scene, tracer.as_ref(), &config.settings)?;
+        let mut rendered = render_tiles(&scene, tracer.as_ref(), &config.settings, &tiles)?;
         let stats = &mut rendered.stats;
         (stats.stages.load, stats.stages.accel_build) = (load, build);
         stats.total_seconds = stats.stages.total();
-        write_outputs(config, &rendered)?;
+        match config.tile {
+            Some(share) => write_part(config, &scene, &rendered, share, &tiles)?,
+            None => write_outputs(config, &rendered)?,
+        }
         Ok(rendered)
     })
+}
+
+/// Write the part of share `share` (tiles `tiles`): its EXR, then its stats JSON with the
+/// [`tiles::PartInfo`] record, which names the EXR's hash. Both are written atomically and the
+/// JSON last, so a task killed at any point leaves no part that `merge` would take.
+fn write_part(
+    config: &RenderConfig,
+    scene: &Scene,
+    r: &Rendered,
+    share: tiles::Share,
+    tiles: &[usize],
+) -> Result<()> {
+    let grid = Grid::of(scene, &config.settings);
+    let pixels = tiles::Pixels {
+        image: r.image.clone(),
+        shadow_rays: r.shadow_rays_per_pixel.clone(),
+        cut_size: r.cut_size_per_pixel.clone(),
+    };
+    tiles::write_part_exr(&config.out, &pixels, &grid, tiles)?;
+    let info = tiles::PartInfo {
+        scene: config.scene.display().to_string(),
+        scene_sha256: tiles::sha256_of(&config.scene)?,
+        settings: tiles::pixel_settings(scene, &config.settings, config.backend),
+        grid,
+        share,
+        tiles: tiles.iter().map(|&t| (t, grid.rect(t))).collect(),
+        exr_sha256: tiles::sha256_of(&config.out)?,
+    };
+    let mut stats = serde_json::to_value(&r.stats).map_err(|e| crate::error::Error::Output {
+        path: config.out.clone(),
+        message: e.to_string(),
+    })?;
+    stats["part"] = serde_json::to_value(&info).map_err(|e| crate::error::Error::Output {
+        path: config.out.clone(),
+        message: e.to_string(),
+    })?;
+    let path = config
+        .stats
+        .as_ref()
+        .ok_or_else(|| crate::error::Error::Param("a part needs its stats JSON".into()))?;
+    output::write_json(path, &stats)
 }
 
 /// Write every output `config` names.

@@ -21,6 +21,8 @@ pub enum Domain {
     Row = 5,
     /// Anything global to a method.
     Method = 6,
+    /// The seed of a grid tile's streams ([`crate::tiles::tile_seed`]).
+    Tile = 7,
 }
 
 /// A PCG32 stream.

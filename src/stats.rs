@@ -169,7 +169,34 @@ pub struct RenderStats {
     pub nonfinite_pixels: usize,
     /// Warnings raised on the way.
     pub warnings: Vec<String>,
-    /// What the method reports about its own work.
+    /// What the method reports about its own work (over every tile rendered).
+    pub diagnostics: crate::methods::Diagnostics,
+    /// Side of the grid tiles in pixels.
+    pub tile_size: u32,
+    /// The grid tiles rendered, each as its own problem, in order.
+    pub tiles: Vec<TileStats>,
+}
+
+/// What one grid tile cost and reported.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct TileStats {
+    /// Its index in the grid (row by row).
+    pub index: usize,
+    /// Its pixels.
+    pub rect: crate::tiles::Rect,
+    /// The seed of its method's streams.
+    pub seed: u64,
+    /// Its gather points.
+    pub gather_points: usize,
+    /// Seconds of its primary rays and gather points.
+    pub gather_seconds: f64,
+    /// Seconds of its method.
+    pub method_seconds: f64,
+    /// Its rays (no light-path rays: the VPLs are the frame's).
+    pub rays: RayCounts,
+    /// The method's steps on this tile.
+    pub method_phases: Vec<Phase>,
+    /// What the method reports about this tile.
     pub diagnostics: crate::methods::Diagnostics,
 }
 

@@ -102,6 +102,69 @@ pub enum Diagnostics {
 }
 
 impl Diagnostics {
+    /// The report of a frame from those of its tiles, given with each tile's gather points:
+    /// counts summed, slices and rows listed in tile order, means over every slice (or gather
+    /// point), the parameters of the first tile. `None` for no tiles.
+    pub fn merge(tiles: Vec<(Diagnostics, usize)>) -> Diagnostics {
+        let mut it = tiles.into_iter();
+        let Some((first, first_points)) = it.next() else {
+            return Diagnostics::None;
+        };
+        it.fold((first, first_points), combine).0
+    }
+}
+
+/// Two reports (each with its gather points) as one.
+fn combine((a, na): (Diagnostics, usize), (b, nb): (Diagnostics, usize)) -> (Diagnostics, usize) {
+    let merged = match (a, b) {
+        (Diagnostics::Cuts(mut x), Diagnostics::Cuts(y)) => {
+            x.capped_cuts += y.capped_cuts;
+            Diagnostics::Cuts(x)
+        }
+        (Diagnostics::SamplingRecovery(x), Diagnostics::SamplingRecovery(y)) => {
+            let mut slices = x.per_slice;
+            slices.extend(y.per_slice);
+            Diagnostics::SamplingRecovery(sampling_recovery::Report::new(x.params, slices))
+        }
+        (Diagnostics::LightSlice(mut x), Diagnostics::LightSlice(y)) => {
+            let total = (x.slices + y.slices).max(1) as f64;
+            x.mean_clusters =
+                (x.mean_clusters * x.slices as f64 + y.mean_clusters * y.slices as f64) / total;
+            x.slices += y.slices;
+            x.largest_slice = x.largest_slice.max(y.largest_slice);
+            x.matrix_rays += y.matrix_rays;
+            x.global_clusters += y.global_clusters;
+            x.per_slice.extend(y.per_slice);
+            Diagnostics::LightSlice(x)
+        }
+        (Diagnostics::Mrcs(mut x), Diagnostics::Mrcs(y)) => {
+            x.rows += y.rows;
+            x.row_pixels.extend(y.row_pixels);
+            x.matrix_rays += y.matrix_rays;
+            x.clusters += y.clusters;
+            x.sampled_clusters += y.sampled_clusters;
+            x.zero_columns += y.zero_columns;
+            x.largest_cluster = x.largest_cluster.max(y.largest_cluster);
+            Diagnostics::Mrcs(x)
+        }
+        (Diagnostics::Path(mut x), Diagnostics::Path(y)) => {
+            let add = |a: &mut Vec<u64>, b: &[u64]| {
+                a.resize(a.len().max(b.len()), 0);
+                a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+            };
+            x.bounce_rays += y.bounce_rays;
+            x.bounce_rays_per_gather_point = x.bounce_rays as f64 / (na + nb).max(1) as f64;
+            add(&mut x.paths_reaching_vertex, &y.paths_reaching_vertex);
+            add(&mut x.bounce_rays_from_vertex, &y.bounce_rays_from_vertex);
+            x.emitter_hits += y.emitter_hits;
+            Diagnostics::Path(x)
+        }
+        (a, _) => a,
+    };
+    (merged, na + nb)
+}
+
+impl Diagnostics {
     /// Slices flagged as failed (and repaired), for the methods that check their slices.
     pub fn failed_slices(&self) -> Option<usize> {
         match self {

@@ -124,7 +124,9 @@ pub struct Report {
 }
 
 impl Report {
-    fn new(params: RecoveryParams, per_slice: Vec<SliceReport>) -> Self {
+    /// The report of the slices `per_slice` made with `params` (also the frame's report over
+    /// its tiles' slices).
+    pub(crate) fn new(params: RecoveryParams, per_slice: Vec<SliceReport>) -> Self {
         let n = per_slice.len().max(1) as f64;
         let mean = |f: fn(&SliceReport) -> f64| per_slice.iter().map(f).sum::<f64>() / n;
         Self {
