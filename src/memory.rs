@@ -150,9 +150,10 @@ pub struct Estimate {
     pub scene: u64,
     /// The tracer (resident).
     pub tracer: u64,
-    /// The gather phase: primary rays, gather points twice, per-pixel emitted radiance.
+    /// The gather phase of a tile (the largest): primary rays, gather points twice, per-pixel
+    /// emitted radiance.
     pub gather_phase: u64,
-    /// Method phase: the gather points and the method's outputs for them.
+    /// Method phase: the gather points of a tile and the method's outputs for them.
     pub points: u64,
     /// Method phase: the per-pixel buffers of film, stats and encoders.
     pub per_pixel: u64,
@@ -176,7 +177,12 @@ impl Estimate {
         threads: usize,
     ) -> Self {
         let pixels = scene.camera.width as u64 * scene.camera.height as u64;
-        let samples = pixels.saturating_mul(settings.spp as u64);
+        // The frame is rendered tile by tile: the gather points and the method's buffers are
+        // those of one tile (the first is the largest), with its share of the budgets.
+        let grid = crate::tiles::Grid::of(scene, settings);
+        let first = grid.rect(0);
+        let samples = first.area().saturating_mul(settings.spp as u64);
+        let settings = &crate::tiles::settings_for(settings, &grid, first);
         let method = settings.method;
         let vpls = if method == MethodKind::Path {
             0
