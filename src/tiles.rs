@@ -605,6 +605,12 @@ pub fn merge(exrs: &[PathBuf]) -> Result<Merged> {
     Ok(Merged { pixels, stats })
 }
 
+/// The [`crate::stats::Summary`] of per-pixel counts, as JSON.
+fn summary(v: &[u64]) -> serde_json::Value {
+    let values: Vec<f64> = v.iter().map(|&c| c as f64).collect();
+    serde_json::to_value(crate::stats::Summary::of(&values)).unwrap_or_default()
+}
+
 /// The stats of the frame from those of its parts.
 fn merged_stats(parts: &[Part], pixels: &Pixels) -> serde_json::Value {
     use serde_json::{Value, json};
@@ -636,12 +642,6 @@ fn merged_stats(parts: &[Part], pixels: &Pixels) -> serde_json::Value {
     for k in ["total_seconds", "gather_points", "nonfinite_pixels"] {
         o[k] = sum(&[k]);
     }
-    let summary = |v: &[u64]| {
-        serde_json::to_value(crate::stats::Summary::of(
-            &v.iter().map(|&c| c as f64).collect::<Vec<_>>(),
-        ))
-        .unwrap_or(Value::Null)
-    };
     o["shadow_rays_per_pixel"] = summary(&pixels.shadow_rays);
     o["cut_size_per_pixel"] = pixels
         .cut_size
