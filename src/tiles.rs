@@ -453,6 +453,21 @@ fn read_part(exr: &Path) -> Result<Part> {
         .and_then(|v| {
             serde_json::from_value(v).map_err(|e| bad(format!("{}: part: {e}", json.display())))
         })?;
+    let g = info.grid;
+    let sizes = crate::scene::IMAGE_SIZES;
+    if !(sizes.contains(g.width as f64)
+        && sizes.contains(g.height as f64)
+        && TILE_SIZES.contains(g.tile_size as f64))
+    {
+        return Err(bad(format!(
+            "{}: the grid {}x{} in tiles of {} is not one render makes (sides in {sizes}, tiles \
+             in {TILE_SIZES})",
+            json.display(),
+            g.width,
+            g.height,
+            g.tile_size
+        )));
+    }
     let sha = sha256_of(exr)?;
     if sha != info.exr_sha256 {
         return Err(bad(format!(

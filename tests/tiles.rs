@@ -133,6 +133,39 @@ fn every_method_merges_into_the_single_process_frame_bit_for_bit() {
         };
         assert_eq!(indices(&fj), (0..6).collect::<Vec<_>>());
         assert_eq!(indices(&mj), indices(&fj));
+        // The frame's report is its tiles' reports together.
+        let tiles_sum = |key: &str| -> u64 {
+            fj["tiles"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|t| t["diagnostics"][key].as_u64().unwrap_or(0))
+                .sum()
+        };
+        let key = match method {
+            MethodKind::SamplingRecovery | MethodKind::LightSlice => Some("slices"),
+            MethodKind::Mrcs => Some("rows"),
+            MethodKind::Lightcuts | MethodKind::MdLightcuts => Some("capped_cuts"),
+            MethodKind::Path => Some("bounce_rays"),
+            MethodKind::Brute => None,
+        };
+        if let Some(key) = key {
+            let frame = fj["diagnostics"][key].as_u64().unwrap();
+            assert_eq!(frame, tiles_sum(key), "{method}: {key}");
+            let lit = fj["tiles"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|t| t["gather_points"].as_u64().unwrap() > 0)
+                .count() as u64;
+            assert!(lit >= 4, "{method}: {lit} tiles with gather points");
+            if key != "capped_cuts" {
+                assert!(
+                    frame >= lit,
+                    "{method}: {key} = {frame}, at least one per tile"
+                );
+            }
+        }
         // Each part traced its own VPLs: the merged light-path rays are the sum.
         if method != MethodKind::Path {
             let per_part = fj["rays"]["vpl_path"].as_u64().unwrap();
