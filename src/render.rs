@@ -421,7 +421,7 @@ fn write_part(
     tiles::write_part_exr(&config.out, &pixels, &grid, tiles)?;
     let info = tiles::PartInfo {
         scene: config.scene.display().to_string(),
-        scene_sha256: tiles::sha256_of(&config.scene)?,
+        scene_sha256: tiles::scene_sha256(&config.scene)?,
         settings: tiles::pixel_settings(scene, &config.settings, config.backend),
         grid,
         share,

@@ -210,12 +210,35 @@ pub fn sha256_of(path: &Path) -> Result<String> {
     Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
 }
 
+/// Hex SHA-256 of a scene: its file's bytes, then those of each `[[mesh]]` file it names (in
+/// order, resolved beside the scene file as the loader does), so that a part of a scene whose
+/// meshes changed is told apart too.
+pub fn scene_sha256(path: &Path) -> Result<String> {
+    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut hash = Sha256::new();
+    hash.update((text.len() as u64).to_le_bytes());
+    hash.update(&text);
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let meshes = std::str::from_utf8(&text)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| t.get("mesh").and_then(|m| m.as_array()).cloned())
+        .unwrap_or_default();
+    for file in meshes.iter().filter_map(|m| m.get("file")?.as_str()) {
+        let mesh = dir.join(file);
+        let bytes = std::fs::read(&mesh).map_err(|e| Error::io(&mesh, e))?;
+        hash.update((bytes.len() as u64).to_le_bytes());
+        hash.update(&bytes);
+    }
+    Ok(hash.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
 /// What a part's stats JSON records so that [`merge`] can check the parts belong together.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PartInfo {
     /// The scene file, as given.
     pub scene: String,
-    /// SHA-256 of the scene file.
+    /// SHA-256 of the scene file and its meshes ([`scene_sha256`]).
     pub scene_sha256: String,
     /// Every setting that changes pixels (method, its parameters, spp, seed, resolution,
     /// VPLs, depth, tile size, back end).
@@ -530,7 +553,7 @@ pub fn merge(exrs: &[PathBuf]) -> Result<Merged> {
         let name = |q: &Path| q.display().to_string();
         if b.scene_sha256 != a.scene_sha256 {
             return Err(Error::Param(format!(
-                "part {} is of another scene than part {}: scene file {} has SHA-256 {}, {} has {}",
+                "part {} is of another scene than part {}: the scene {} (file and meshes) has SHA-256 {}, {} has {}",
                 name(&p.exr),
                 name(first),
                 b.scene,

@@ -288,6 +288,31 @@ fn bad_shares_and_bad_parts_get_clear_errors() {
     a.extend(SMALL);
     ok(&a);
     merge(&[&p0, &other], "is of another scene");
+    // The same scene file whose mesh changed between the two shares.
+    let moved = d.join("moved");
+    std::fs::create_dir_all(&moved).unwrap();
+    for f in [
+        "cornell-box.toml",
+        "room.obj",
+        "blocks.obj",
+        "cornell-box.mtl",
+    ] {
+        std::fs::copy(sc.parent().unwrap().join(f), moved.join(f)).unwrap();
+    }
+    let moved_scene = moved.join("cornell-box.toml");
+    let (m0, m1) = (d.join("m0.exr"), d.join("m1.exr"));
+    for (p, tile) in [(&m0, "0/2"), (&m1, "1/2")] {
+        if tile == "1/2" {
+            let obj = moved.join("blocks.obj");
+            let text = std::fs::read_to_string(&obj).unwrap();
+            std::fs::write(&obj, format!("# edited\n{text}")).unwrap();
+        }
+        let mut a = vec!["render", "-q", "--method", "brute", "--tile", tile, "--out"];
+        a.extend([s(p), s(&moved_scene)]);
+        a.extend(SMALL);
+        ok(&a);
+    }
+    merge(&[&m0, &m1], "is of another scene");
     // A killed task leaves no stats JSON: that part is refused.
     let killed = d.join("killed.exr");
     std::fs::copy(&p1, &killed).unwrap();
