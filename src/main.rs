@@ -303,8 +303,8 @@ struct RenderArgs {
     exposure: f32,
     /// Render only share I of N (0 ≤ I < N) of the frame's grid tiles (those whose index is I
     /// modulo N) and write a part for `merge`: the EXR (one layer per tile at its place in the
-    /// frame) and the stats JSON beside it, with the hash of the scene and its meshes, the settings and the
-    /// tiles. No PNG or heatmap: merge writes those.
+    /// frame) and the stats JSON beside it, with the hash of the scene and its meshes, the
+    /// settings and the tiles. No PNG or heatmap: merge writes those.
     #[arg(long, value_name = "I/N")]
     tile: Option<manylights::tiles::Share>,
 }
