@@ -284,7 +284,9 @@ pub fn correct(
             }
             // With the corrector only unanimous entries stay untraced, and their vote is 0 or 1.
             let v = match boundary {
-                true => predictor.agree(matrix, i, j).map(|v| if v { 1.0 } else { 0.0 }),
+                true => predictor
+                    .agree(matrix, i, j)
+                    .map(|v| if v { 1.0 } else { 0.0 }),
                 false => predictor.vote_of(matrix, i, j),
             };
             if decide(v, boundary) == Decision::Trace {
