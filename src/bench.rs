@@ -276,8 +276,42 @@ pub struct MethodRow {
     /// rate ([`MethodBench::shadow_rays_per_second`]): the least time a method that traces
     /// them can take.
     pub ray_limit_seconds: f64,
+    /// For sampling-recovery, the steps that touch every one of the m × n entries of each
+    /// reduced matrix (unshadowed values, prediction, shading), in nanoseconds per entry per
+    /// thread: the step's share of the wall time × threads / Σ m·n over the slices.
+    pub per_entry_ns: Vec<(String, f64)>,
     /// Error against the reference (the brute-force row), if there is one.
     pub error: Option<crate::report::ImageError>,
+}
+
+/// Nanoseconds per matrix entry per thread of the per-entry steps of a sampling-recovery
+/// render (empty for other methods).
+fn per_entry_ns(r: &crate::render::Rendered) -> Vec<(String, f64)> {
+    use crate::methods::Diagnostics;
+    let Diagnostics::SamplingRecovery(report) = &r.stats.diagnostics else {
+        return Vec::new();
+    };
+    let entries: f64 = report
+        .per_slice
+        .iter()
+        .map(|s| (s.rows * s.cut) as f64)
+        .sum();
+    if entries == 0.0 {
+        return Vec::new();
+    }
+    ["unshadowed", "prediction", "shading"]
+        .iter()
+        .map(|&step| {
+            let seconds: f64 = r
+                .stats
+                .method_phases
+                .iter()
+                .filter(|p| p.name == step)
+                .map(|p| p.seconds)
+                .sum();
+            (step.to_string(), seconds * r.stats.threads as f64 / entries * 1e9)
+        })
+        .collect()
 }
 
 /// A comparison of methods on one scene, with the same VPLs and gather points.
@@ -348,6 +382,18 @@ impl MethodBench {
         }
         s += "× limit: seconds over the seconds the method's shadow rays take at the batched \
               rate above (1 would be all ray tracing).\n";
+        for r in self.rows.iter().filter(|r| !r.per_entry_ns.is_empty()) {
+            let steps: Vec<String> = r
+                .per_entry_ns
+                .iter()
+                .map(|(step, ns)| format!("{step} {ns:.1}"))
+                .collect();
+            s += &format!(
+                "{}: ns per matrix entry per thread: {}\n",
+                r.method,
+                steps.join(", ")
+            );
+        }
         s
     }
 }
@@ -393,6 +439,7 @@ pub fn run_methods(
                 / (r.stats.width as f64 * r.stats.height as f64).max(1.0),
             cut_size_per_pixel: r.stats.cut_size_per_pixel.map(|c| c.mean),
             ray_limit_seconds: r.stats.rays.shadow as f64 / rate,
+            per_entry_ns: per_entry_ns(r),
             error: reference
                 .as_ref()
                 .map(|b| crate::report::ImageError::between(&r.image, b, tolerance)),
