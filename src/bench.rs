@@ -309,7 +309,10 @@ fn per_entry_ns(r: &crate::render::Rendered) -> Vec<(String, f64)> {
                 .filter(|p| p.name == step)
                 .map(|p| p.seconds)
                 .sum();
-            (step.to_string(), seconds * r.stats.threads as f64 / entries * 1e9)
+            (
+                step.to_string(),
+                seconds * r.stats.threads as f64 / entries * 1e9,
+            )
         })
         .collect()
 }

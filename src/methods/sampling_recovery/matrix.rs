@@ -97,6 +97,23 @@ impl<'a> Reduced<'a> {
         }
     }
 
+    /// An `m` × `n` matrix with no gather points or columns, every U 1 and every entry
+    /// unknown: for tests of what is done with the states.
+    #[cfg(test)]
+    pub fn blank(m: usize, n: usize, tracer: &'a dyn Tracer) -> Self {
+        Self {
+            points: Vec::new(),
+            columns: Vec::new(),
+            m,
+            n,
+            u_rgb: vec![Vec3::ONE; m * n],
+            u: vec![1.0; m * n],
+            state: vec![Entry::Unknown; m * n],
+            rays: vec![0; m],
+            tracer,
+        }
+    }
+
     /// Index of entry (i, j).
     #[inline]
     pub fn at(&self, i: usize, j: usize) -> usize {

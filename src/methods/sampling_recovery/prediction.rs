@@ -27,6 +27,13 @@ pub const NEIGHBOURS: usize = 24;
 pub struct RowNeighbours {
     lists: Vec<Vec<(u32, f32)>>,
     spacing: f32,
+    /// Each row's neighbours as a bit mask over the rows, stored from its first non-zero
+    /// word: `masks[mask_at[i]..mask_at[i + 1]]` are words `mask_first[i]..` of row i's mask.
+    /// Rows are in kd order, so a row's neighbours are mostly near it and its mask is a few
+    /// words.
+    mask_first: Vec<u32>,
+    mask_at: Vec<u32>,
+    masks: Vec<u64>,
 }
 
 impl RowNeighbours {
@@ -58,7 +65,96 @@ impl RowNeighbours {
             .copied()
             .unwrap_or(0.0)
             .max(1e-12);
-        Self { lists, spacing }
+        let (mut mask_first, mut mask_at, mut masks) = (Vec::new(), vec![0u32], Vec::new());
+        for list in &lists {
+            let words = |r: &(u32, f32)| r.0 as usize / 64;
+            let first = list.iter().map(words).min().unwrap_or(0);
+            let last = list.iter().map(words).max().unwrap_or(0);
+            let at = masks.len();
+            masks.resize(at + last + 1 - first, 0u64);
+            for &(r, _) in list {
+                masks[at + r as usize / 64 - first] |= 1 << (r % 64);
+            }
+            mask_first.push(first as u32);
+            mask_at.push(masks.len() as u32);
+        }
+        Self {
+            lists,
+            spacing,
+            mask_first,
+            mask_at,
+            masks,
+        }
+    }
+
+    /// Row i's neighbour mask: its first word's index and the words.
+    fn mask(&self, i: usize) -> (usize, &[u64]) {
+        let (a, b) = (self.mask_at[i] as usize, self.mask_at[i + 1] as usize);
+        (self.mask_first[i] as usize, &self.masks[a..b])
+    }
+}
+
+/// Which entries of a matrix are traced, and which of those are visible, as bit sets by
+/// column (bit i of column j) and by row (bit j of row i).
+struct TracedBits {
+    /// Words per column.
+    col_words: usize,
+    /// Words per row.
+    row_words: usize,
+    col_sampled: Vec<u64>,
+    col_visible: Vec<u64>,
+    row_sampled: Vec<u64>,
+    row_visible: Vec<u64>,
+}
+
+impl TracedBits {
+    fn new(matrix: &Reduced) -> Self {
+        let (m, n) = (matrix.m, matrix.n);
+        let (col_words, row_words) = (m.div_ceil(64), n.div_ceil(64));
+        let mut b = Self {
+            col_words,
+            row_words,
+            col_sampled: vec![0; n * col_words],
+            col_visible: vec![0; n * col_words],
+            row_sampled: vec![0; m * row_words],
+            row_visible: vec![0; m * row_words],
+        };
+        for j in 0..n {
+            for i in 0..m {
+                let e = matrix.state[matrix.at(i, j)];
+                if !e.is_sampled() {
+                    continue;
+                }
+                let (c, r) = (j * col_words + i / 64, i * row_words + j / 64);
+                b.col_sampled[c] |= 1 << (i % 64);
+                b.row_sampled[r] |= 1 << (j % 64);
+                if e == Entry::Visible {
+                    b.col_visible[c] |= 1 << (i % 64);
+                    b.row_visible[r] |= 1 << (j % 64);
+                }
+            }
+        }
+        b
+    }
+}
+
+/// What a set of traced neighbours holds: any visible, any blocked.
+#[derive(Clone, Copy, Default)]
+struct Seen {
+    visible: bool,
+    blocked: bool,
+}
+
+impl Seen {
+    /// Add the traced bits `sampled` (of which `visible` are visible) under `mask`.
+    #[inline]
+    fn add(&mut self, sampled: u64, visible: u64, mask: u64) {
+        self.visible |= visible & mask != 0;
+        self.blocked |= sampled & !visible & mask != 0;
+    }
+
+    fn mixed(self) -> bool {
+        self.visible && self.blocked
     }
 }
 
@@ -69,6 +165,8 @@ pub struct Predictor<'a> {
     nearby: &'a [(u32, u32)],
     /// Per column, the traced rows in kd order.
     sampled: Vec<Vec<u32>>,
+    /// The traced entries as bit sets.
+    bits: TracedBits,
 }
 
 impl<'a> Predictor<'a> {
@@ -91,6 +189,7 @@ impl<'a> Predictor<'a> {
             neighbours,
             nearby,
             sampled,
+            bits: TracedBits::new(matrix),
         }
     }
 
@@ -161,46 +260,52 @@ impl Predictor<'_> {
     /// found without weights and stopping at the first disagreement: the corrector needs no
     /// more (an entry it does not trace has a vote of 0 or 1).
     pub fn agree(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
-        let mut seen: Option<bool> = None;
-        let mut meet = |e: Entry| -> bool {
-            let visible = match e {
-                Entry::Visible => true,
-                Entry::Blocked => false,
-                _ => return true,
-            };
-            match seen {
-                Some(v) if v != visible => false,
-                _ => {
-                    seen = Some(visible);
-                    true
-                }
-            }
-        };
-        let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + matrix.m];
+        let b = &self.bits;
+        let mut seen = Seen::default();
+        // Along the column: the row's neighbours, a few words of column j's bits.
+        let (first, mask) = self.neighbours.mask(i);
+        let col = j * b.col_words + first;
         let mut any_near = false;
-        for &(r, _) in &self.neighbours.lists[i] {
-            let e = column[r as usize];
-            any_near |= e.is_sampled();
-            if !meet(e) {
-                return None;
-            }
+        for (w, &mk) in mask.iter().enumerate() {
+            let (sampled, visible) = (b.col_sampled[col + w], b.col_visible[col + w]);
+            any_near |= sampled & mk != 0;
+            seen.add(sampled, visible, mk);
+        }
+        if seen.mixed() {
+            return None;
         }
         if !any_near {
+            // None near: the nearest traced rows in kd order, two on each side.
             let rows = &self.sampled[j];
             let at = rows.partition_point(|&r| (r as usize) < i);
             for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
-                if r as usize != i && !meet(column[r as usize]) {
-                    return None;
+                if r as usize != i {
+                    let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
+                    seen.visible |= visible;
+                    seen.blocked |= !visible;
                 }
             }
-        }
-        let (lo, hi) = self.nearby[j];
-        for k in (lo as usize..=hi as usize).filter(|&k| k != j) {
-            if !meet(matrix.state[matrix.at(i, k)]) {
+            if seen.mixed() {
                 return None;
             }
         }
-        seen
+        // Across the row: the columns of N(j) but j, a word or two of row i's bits.
+        let (lo, hi) = (self.nearby[j].0 as usize, self.nearby[j].1 as usize);
+        let row = i * b.row_words;
+        for w in lo / 64..=hi / 64 {
+            let from = lo.max(w * 64) - w * 64;
+            let to = hi.min(w * 64 + 63) - w * 64;
+            let mut mk = (u64::MAX >> (63 - to)) & (u64::MAX << from);
+            if j / 64 == w {
+                mk &= !(1 << (j % 64));
+            }
+            seen.add(b.row_sampled[row + w], b.row_visible[row + w], mk);
+        }
+        match (seen.visible, seen.blocked) {
+            (true, false) => Some(true),
+            (false, true) => Some(false),
+            _ => None,
+        }
     }
 }
 
@@ -345,4 +450,117 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32]) -> Filled {
         }
     }
     Filled { d, q, traced }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Domain, Rng};
+    use glam::Vec3;
+
+    impl Predictor<'_> {
+        /// [`Predictor::agree`] written as the plain scan of [`Predictor::vote_of`]'s
+        /// neighbours: the reference the bit sets are checked against.
+        fn agree_by_scan(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
+            let mut seen: Option<bool> = None;
+            let mut meet = |e: Entry| -> bool {
+                let visible = match e {
+                    Entry::Visible => true,
+                    Entry::Blocked => false,
+                    _ => return true,
+                };
+                match seen {
+                    Some(v) if v != visible => false,
+                    _ => {
+                        seen = Some(visible);
+                        true
+                    }
+                }
+            };
+            let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + matrix.m];
+            let mut any_near = false;
+            for &(r, _) in &self.neighbours.lists[i] {
+                let e = column[r as usize];
+                any_near |= e.is_sampled();
+                if !meet(e) {
+                    return None;
+                }
+            }
+            if !any_near {
+                let rows = &self.sampled[j];
+                let at = rows.partition_point(|&r| (r as usize) < i);
+                for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
+                    if r as usize != i && !meet(column[r as usize]) {
+                        return None;
+                    }
+                }
+            }
+            let (lo, hi) = self.nearby[j];
+            for k in (lo as usize..=hi as usize).filter(|&k| k != j) {
+                if !meet(matrix.state[matrix.at(i, k)]) {
+                    return None;
+                }
+            }
+            seen
+        }
+    }
+
+    #[test]
+    fn agreement_from_bits_is_agreement_from_the_entries() {
+        /// Never asked: nothing is traced here.
+        struct NoTracer;
+        impl crate::accel::Tracer for NoTracer {
+            fn backend(&self) -> crate::accel::Backend {
+                crate::accel::Backend::Bvh
+            }
+            fn intersect(&self, _: &[crate::accel::Ray], _: &mut [crate::accel::Hit]) {
+                unreachable!()
+            }
+            fn occluded(&self, _: &[crate::accel::Ray], _: &mut [bool]) {
+                unreachable!()
+            }
+        }
+        let mut rng = Rng::new(3, Domain::Method, 0);
+        let tracer = NoTracer;
+        for (m, n) in [(1, 1), (7, 3), (64, 65), (150, 130), (300, 40)] {
+            let keys: Vec<RowKey> = (0..m)
+                .map(|i| RowKey {
+                    p: Vec3::new(i as f32 * 0.01, rng.next_f32() * 0.05, 0.0),
+                    sn: Vec3::ZERO,
+                })
+                .collect();
+            let neighbours = RowNeighbours::new(&keys);
+            let nearby: Vec<(u32, u32)> = (0..n as u32)
+                .map(|j| {
+                    let (a, b) = (rng.below(9), rng.below(80));
+                    (j.saturating_sub(a), (j + b).min(n as u32 - 1))
+                })
+                .collect();
+            let mut matrix = Reduced::blank(m, n, &tracer);
+            for density in [0.0, 0.02, 0.3, 0.9] {
+                for e in matrix.state.iter_mut() {
+                    let x = rng.next_f32();
+                    *e = if x < density * 0.5 {
+                        Entry::Visible
+                    } else if x < density {
+                        Entry::Blocked
+                    } else if x < 0.95 {
+                        Entry::Unknown
+                    } else {
+                        Entry::Zero
+                    };
+                }
+                let p = Predictor::new(&matrix, &keys, &neighbours, &nearby);
+                for j in 0..n {
+                    for i in 0..m {
+                        assert_eq!(
+                            p.agree(&matrix, i, j),
+                            p.agree_by_scan(&matrix, i, j),
+                            "{m}x{n}, density {density}, entry ({i}, {j})"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
