@@ -138,6 +138,47 @@ impl TracedBits {
     }
 }
 
+impl TracedBits {
+    /// The traced rows of column `j` nearest to row `i` in kd order: the two before it and
+    /// the two from it on (row `i` itself dropped), ascending — the rows the prediction falls
+    /// back on when none of the row's neighbours is traced.
+    fn nearest_traced(&self, j: usize, i: usize, m: usize) -> impl Iterator<Item = u32> {
+        let col = &self.col_sampled[j * self.col_words..(j + 1) * self.col_words];
+        let bit = |r: usize| col[r / 64] >> (r % 64) & 1 == 1;
+        // Two before i, scanning down; up to two from i on, scanning up.
+        let mut before = [u32::MAX; 2];
+        let (mut found, mut r) = (0, i);
+        while found < 2 && r > 0 {
+            r -= 1;
+            if r % 64 == 63 && col[r / 64] == 0 {
+                r -= 63;
+                continue;
+            }
+            if bit(r) {
+                before[1 - found] = r as u32;
+                found += 1;
+            }
+        }
+        let mut after = [u32::MAX; 2];
+        let (mut found, mut r) = (0, i);
+        while found < 2 && r < m {
+            if r % 64 == 0 && col[r / 64] == 0 {
+                r += 64;
+                continue;
+            }
+            if bit(r) {
+                after[found] = r as u32;
+                found += 1;
+            }
+            r += 1;
+        }
+        before
+            .into_iter()
+            .chain(after)
+            .filter(move |&r| r != u32::MAX && r as usize != i)
+    }
+}
+
 /// What a set of traced neighbours holds: any visible, any blocked.
 #[derive(Clone, Copy, Default)]
 struct Seen {
@@ -163,8 +204,6 @@ pub struct Predictor<'a> {
     keys: &'a [RowKey],
     neighbours: &'a RowNeighbours,
     nearby: &'a [(u32, u32)],
-    /// Per column, the traced rows in kd order.
-    sampled: Vec<Vec<u32>>,
     /// The traced entries as bit sets.
     bits: TracedBits,
 }
@@ -177,18 +216,10 @@ impl<'a> Predictor<'a> {
         neighbours: &'a RowNeighbours,
         nearby: &'a [(u32, u32)],
     ) -> Self {
-        let sampled = (0..matrix.n)
-            .map(|j| {
-                (0..matrix.m as u32)
-                    .filter(|&i| matrix.state[matrix.at(i as usize, j)].is_sampled())
-                    .collect()
-            })
-            .collect();
         Self {
             keys,
             neighbours,
             nearby,
-            sampled,
             bits: TracedBits::new(matrix),
         }
     }
@@ -216,12 +247,7 @@ impl<'a> Predictor<'a> {
         }
         if weight == 0.0 {
             // None near: the nearest traced rows in kd order, two on each side.
-            let rows = &self.sampled[j];
-            let at = rows.partition_point(|&r| (r as usize) < i);
-            for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
-                if r as usize == i {
-                    continue;
-                }
+            for r in self.bits.nearest_traced(j, i, matrix.m) {
                 let w = 1.0 / (self.keys[i].distance2(&self.keys[r as usize]).sqrt() + h);
                 weight += w;
                 if matrix.state[matrix.at(r as usize, j)] == Entry::Visible {
@@ -276,14 +302,10 @@ impl Predictor<'_> {
         }
         if !any_near {
             // None near: the nearest traced rows in kd order, two on each side.
-            let rows = &self.sampled[j];
-            let at = rows.partition_point(|&r| (r as usize) < i);
-            for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
-                if r as usize != i {
-                    let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
-                    seen.visible |= visible;
-                    seen.blocked |= !visible;
-                }
+            for r in self.bits.nearest_traced(j, i, matrix.m) {
+                let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
+                seen.visible |= visible;
+                seen.blocked |= !visible;
             }
             if seen.mixed() {
                 return None;
@@ -487,7 +509,9 @@ mod tests {
                 }
             }
             if !any_near {
-                let rows = &self.sampled[j];
+                let rows: Vec<u32> = (0..matrix.m as u32)
+                    .filter(|&r| matrix.state[matrix.at(r as usize, j)].is_sampled())
+                    .collect();
                 let at = rows.partition_point(|&r| (r as usize) < i);
                 for &r in rows[at.saturating_sub(2)..(at + 2).min(rows.len())].iter() {
                     if r as usize != i && !meet(column[r as usize]) {
