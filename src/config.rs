@@ -235,6 +235,19 @@ pub struct RecoveryParams {
     /// its neighbours, as in a contact shadow or behind a lamp, is not predicted from them.
     #[arg(long, default_value_t = 0.02, value_parser = within::<f64>(Range::open_closed(0.0, 0.5)))]
     pub row_error_threshold: f64,
+    /// ε_row of the per-row refinement of the slice cut (step 9, a [choice]): after shading, each
+    /// row splits its cut nodes whose error bound exceeds ε_row × its radiance, Lightcuts-style,
+    /// a shadow ray per new node.
+    #[arg(long, default_value_t = 0.02, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
+    pub row_epsilon: f32,
+    /// Most splits of one row's cut in the per-row refinement.
+    #[arg(long, default_value_t = 1000, value_parser = within::<usize>(Range::closed(1.0, 1e6)))]
+    pub row_max_splits: usize,
+    /// Whether each row refines the slice cut by its own error bounds (step 9).
+    /// `--no-row-refinement` shades every row with the slice's cut alone: an ablation switch,
+    /// recorded with the parameters in the stats JSON.
+    #[arg(long = "no-row-refinement", action = clap::ArgAction::SetFalse)]
+    pub row_refinement: bool,
     /// Most adaptive sampling rounds (at least 1: the rounds are the method's validation, which
     /// the slice's flag and repair are measured from).
     #[arg(long, default_value_t = 4, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]

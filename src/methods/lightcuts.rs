@@ -45,8 +45,9 @@ pub(crate) struct PointCut {
     pub size: u32,
 }
 
-/// One gather point with what its cut needs.
-struct CutPoint<'a> {
+/// One gather point with what its cut needs: the evaluation of a light-tree node at it, shared
+/// by Lightcuts and sampling-recovery's per-row refinement.
+pub(crate) struct CutPoint<'a> {
     ctx: &'a Context<'a>,
     tree: &'a LightTree,
     gp: &'a GatherPoint,
@@ -54,10 +55,33 @@ struct CutPoint<'a> {
     receiver: Receiver,
 }
 
-impl CutPoint<'_> {
+impl<'a> CutPoint<'a> {
+    /// The point `gp` with its material and bounds.
+    pub(crate) fn new(ctx: &'a Context<'a>, tree: &'a LightTree, gp: &'a GatherPoint) -> Self {
+        let m = &ctx.scene.materials[gp.material as usize];
+        Self {
+            ctx,
+            tree,
+            gp,
+            m,
+            receiver: Receiver::new(gp, m),
+        }
+    }
+
+    /// Node `id`'s error bound: the most any of its lights can contribute unshadowed (0 for a
+    /// leaf, which cannot be split).
+    pub(crate) fn bound(&self, id: u32) -> f32 {
+        let node = self.tree.node(id);
+        if node.is_leaf() {
+            0.0
+        } else {
+            self.receiver.bound(node, self.ctx.shading.d_min2)
+        }
+    }
+
     /// Node `id`'s estimate and error bound, tracing a shadow ray unless the parent's
     /// visibility of the same representative (`inherited`: representative, visible) applies.
-    fn evaluate(
+    pub(crate) fn evaluate(
         &self,
         id: u32,
         inherited: Option<(u32, bool)>,
@@ -78,19 +102,28 @@ impl CutPoint<'_> {
             ctx.tracer.occluded(&[ray], &mut blocked);
             !blocked[0]
         };
-        let bound = if node.is_leaf() {
-            0.0
-        } else {
-            self.receiver.bound(node, ctx.shading.d_min2)
-        };
         Ranked {
-            key: bound,
+            key: self.bound(id),
             id,
             item: Estimate {
                 value: if visible { u } else { Vec3::ZERO },
                 visible,
             },
         }
+    }
+
+    /// The two children of the cut node `top`, evaluated; the one sharing its representative
+    /// reuses its visibility when `inherit` (the parent's visibility was traced, not guessed).
+    pub(crate) fn split(
+        &self,
+        top: &Ranked<u32, Estimate>,
+        inherit: bool,
+        rays: &mut u32,
+    ) -> [Ranked<u32, Estimate>; 2] {
+        let node = self.tree.node(top.id);
+        let parent_rep = inherit.then_some((node.rep, top.item.visible));
+        node.children
+            .map(|child| self.evaluate(child, parent_rep, rays))
     }
 }
 
@@ -102,26 +135,14 @@ pub(crate) fn cut_point(
     gp: &GatherPoint,
     cut: &mut BoundedCut<u32>,
 ) -> PointCut {
-    let m = &ctx.scene.materials[gp.material as usize];
-    let point = CutPoint {
-        ctx,
-        tree,
-        gp,
-        m,
-        receiver: Receiver::new(gp, m),
-    };
+    let point = CutPoint::new(ctx, tree, gp);
     let mut rays = 0;
     cut.clear();
     for &root in &tree.roots {
         cut.push(point.evaluate(root, None, &mut rays));
     }
     // Refine the node with the largest bound until all are within ε of the estimate.
-    cut.refine(params.max_cut, |top| {
-        let node = tree.node(top.id);
-        let parent_rep = Some((node.rep, top.item.visible));
-        node.children
-            .map(|child| point.evaluate(child, parent_rep, &mut rays))
-    });
+    cut.refine(params.max_cut, |top| point.split(top, true, &mut rays));
     PointCut {
         radiance: cut.sum_in_order(|&node| node),
         rays,

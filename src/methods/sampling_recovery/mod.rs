@@ -60,6 +60,7 @@ pub mod matrix;
 pub mod prediction;
 pub mod rank;
 pub mod recovery;
+pub mod refine_rows;
 pub mod sampling;
 pub mod separation;
 pub mod shade;
@@ -118,6 +119,14 @@ pub struct SliceReport {
     pub boundary_rays: u64,
     /// Whether the recovered matrix shaded the slice (else the predicted one did).
     pub recovery_used: bool,
+    /// Rows whose own cut the row refinement split (step 9).
+    pub refined_rows: usize,
+    /// Rows whose refinement stopped at `row_max_splits`.
+    pub capped_rows: usize,
+    /// Shadow rays the row refinement traced for split nodes.
+    pub refine_rays: u64,
+    /// Shadow rays the row refinement traced to check guessed entries with a large U.
+    pub verify_rays: u64,
     /// Traced entries held out to choose between them.
     pub held_out: usize,
     /// Error (Frobenius, luminance) of the prediction on the held-out entries.
@@ -139,6 +148,14 @@ pub struct Report {
     pub repair_rays: u64,
     /// Shadow rays of the shadow-boundary corrector, over all slices.
     pub boundary_rays: u64,
+    /// Shadow rays of the row refinement's splits, over all slices.
+    pub refine_rays: u64,
+    /// Shadow rays of the row refinement's checks of guessed entries, over all slices.
+    pub verify_rays: u64,
+    /// Rows whose cut the row refinement split, over all slices.
+    pub refined_rows: usize,
+    /// Rows whose refinement stopped at the split cap.
+    pub capped_rows: usize,
     /// Mean columns per slice.
     pub mean_cut: f64,
     /// Mean traced share of the non-zero entries.
@@ -163,6 +180,10 @@ impl Report {
             failed_slices: per_slice.iter().filter(|r| r.failed).count(),
             repair_rays: per_slice.iter().map(|r| r.repair_rays).sum(),
             boundary_rays: per_slice.iter().map(|r| r.boundary_rays).sum(),
+            refine_rays: per_slice.iter().map(|r| r.refine_rays).sum(),
+            verify_rays: per_slice.iter().map(|r| r.verify_rays).sum(),
+            refined_rows: per_slice.iter().map(|r| r.refined_rows).sum(),
+            capped_rows: per_slice.iter().map(|r| r.capped_rows).sum(),
             mean_cut: mean(|r| r.cut as f64),
             mean_sampled_fraction: mean(|r| r.sampled_fraction),
             mean_rank: mean(|r| r.rank as f64),
@@ -175,9 +196,9 @@ impl Report {
 
 /// Per-slice seconds of each step (summed over slices, so thread-seconds).
 #[derive(Clone, Copy, Debug, Default)]
-struct StepTimes([f64; 7]);
+struct StepTimes([f64; 8]);
 
-const STEPS: [&str; 7] = [
+const STEPS: [&str; 8] = [
     "cut",
     "unshadowed",
     "rays",
@@ -185,6 +206,7 @@ const STEPS: [&str; 7] = [
     "svd",
     "separation",
     "shading",
+    "row refinement",
 ];
 
 struct SliceResult {
@@ -263,7 +285,7 @@ impl Method for SamplingRecovery {
 }
 
 impl SamplingRecovery {
-    /// Steps 2–8 for one slice.
+    /// Steps 2–9 for one slice.
     fn slice(
         &self,
         ctx: &Context,
@@ -402,8 +424,26 @@ impl SamplingRecovery {
 
         // Step 8: shading from the recovered matrix (or the predicted one, when it won).
         let recovered = separated.as_ref().filter(|_| choice.use_recovery);
-        let radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
+        let mut radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
         lap(&mut times, 6);
+
+        // Step 9: each row refines its own cut where its bounds are large.
+        let refined = if p.row_refinement {
+            refine_rows::refine_rows(
+                ctx,
+                tree,
+                &cut.nodes,
+                &mut matrix,
+                filled.d.as_slice(),
+                recovered,
+                p.row_epsilon,
+                p.row_max_splits,
+                &mut radiance,
+            )
+        } else {
+            refine_rows::RowRefinement::default()
+        };
+        lap(&mut times, 7);
 
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
         let traced_count = matrix.state.iter().filter(|e| e.is_sampled()).count();
@@ -426,6 +466,10 @@ impl SamplingRecovery {
                 repaired_columns: repaired.len(),
                 repair_rays,
                 boundary_rays,
+                refined_rows: refined.refined_rows,
+                capped_rows: refined.capped_rows,
+                refine_rays: refined.rays,
+                verify_rays: refined.verify_rays,
                 recovery_used: choice.use_recovery,
                 held_out: choice.held_out,
                 held_out_error_prediction: choice.prediction_error,

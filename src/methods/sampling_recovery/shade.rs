@@ -8,6 +8,22 @@ use super::matrix::{Entry, Reduced};
 use super::recovery::recovered;
 use super::separation::Separated;
 
+/// V̂ of entry `k`: 1 or 0 where traced, else its recovered (from `recovery`, when given) or
+/// predicted (`d`) luminance over its unshadowed luminance; 0 where `U = 0`.
+pub fn visibility(matrix: &Reduced, d: &[f64], recovery: Option<&Separated>, k: usize) -> f64 {
+    match matrix.state[k] {
+        Entry::Zero | Entry::Blocked => 0.0,
+        Entry::Visible => 1.0,
+        Entry::Unknown => {
+            let l = match recovery {
+                Some(s) => recovered(s, matrix, k),
+                None => d[k],
+            };
+            l / matrix.u[k] as f64
+        }
+    }
+}
+
 /// The radiance of every row of `matrix`, from the recovered matrix where `recovery` is given,
 /// else from the prediction `d`.
 pub fn shade(matrix: &Reduced, d: &[f64], recovery: Option<&Separated>) -> Vec<Vec3> {
@@ -15,18 +31,13 @@ pub fn shade(matrix: &Reduced, d: &[f64], recovery: Option<&Separated>) -> Vec<V
     for j in 0..matrix.n {
         for (i, row) in radiance.iter_mut().enumerate() {
             let k = matrix.at(i, j);
-            let v = match matrix.state[k] {
-                Entry::Zero | Entry::Blocked => continue,
-                Entry::Visible => 1.0,
-                Entry::Unknown => {
-                    let l = match recovery {
-                        Some(s) => recovered(s, matrix, k),
-                        None => d[k],
-                    };
-                    l / matrix.u[k] as f64
-                }
-            };
-            *row += matrix.u_rgb[k].as_dvec3() * v;
+            if matrix.state[k] == Entry::Zero {
+                continue;
+            }
+            let v = visibility(matrix, d, recovery, k);
+            if v != 0.0 {
+                *row += matrix.u_rgb[k].as_dvec3() * v;
+            }
         }
     }
     radiance.into_iter().map(|r| r.as_vec3()).collect()
