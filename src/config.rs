@@ -237,8 +237,10 @@ pub struct RecoveryParams {
     pub row_error_threshold: f64,
     /// ε_row of the per-row refinement of the slice cut (step 9, a [choice]): after shading, each
     /// row splits its cut nodes whose error bound exceeds ε_row × its radiance, Lightcuts-style,
-    /// a shadow ray per new node.
-    #[arg(long, default_value_t = 0.02, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
+    /// a shadow ray per new node, and traces its guessed entries with U > ε_row × its radiance.
+    /// 0.005: the largest value measured that keeps every stress scene's worst pixel within 2×
+    /// Lightcuts' (0.0075 leaves 0.18 on the glossy floor against Lightcuts' 0.06).
+    #[arg(long, default_value_t = 0.005, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub row_epsilon: f32,
     /// Most splits of one row's cut in the per-row refinement.
     #[arg(long, default_value_t = 1000, value_parser = within::<usize>(Range::closed(1.0, 1e6)))]

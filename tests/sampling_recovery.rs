@@ -263,3 +263,49 @@ fn flags_exactly_the_slices_whose_thin_shadows_the_samples_miss() {
     let r = common::render(&clean, tracer.as_ref(), &settings(true));
     assert_eq!(report(&r).failed_slices, 0);
 }
+
+/// Bounds on the worst pixels (with, without the row refinement) at 64², 5k VPLs, seed 1;
+/// measured 0.153 / 4.58 (thicket) and 0.055 / 0.70 (glossy) at the default ε_row = 0.5 %.
+const ROW_THICKET: (f64, f64) = (0.25, 2.0);
+const ROW_GLOSSY: (f64, f64) = (0.1, 0.5);
+
+/// The per-row refinement of the slice cut (step 9): without it, a row keeps the slice's
+/// clusters, chosen on 16 probe rows, and on the thicket's thin occluders and the glossy floor
+/// single pixels come out far off; with it, each row splits its own large-bound clusters and
+/// checks its large guessed entries, as Lightcuts would.
+#[test]
+fn row_refinement_bounds_the_worst_pixel() {
+    for (rel, bound_with, bound_without) in [
+        ("stress/thicket.toml", ROW_THICKET.0, ROW_THICKET.1),
+        ("stress/glossy.toml", ROW_GLOSSY.0, ROW_GLOSSY.1),
+    ] {
+        let s = scene(rel, 64, 5_000);
+        let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+        let brute = render(&s, tracer.as_ref(), MethodKind::Brute);
+        let worst = |row_refinement: bool| {
+            let mut settings = RenderSettings::default();
+            settings.recovery.row_refinement = row_refinement;
+            let r = common::render(&s, tracer.as_ref(), &settings);
+            let Diagnostics::SamplingRecovery(d) = &r.stats.diagnostics else {
+                panic!("sampling-recovery reports its diagnostics")
+            };
+            let e = ImageError::between(&r.image, &brute.image, 0.04);
+            (e.worst_relative_error, d.refine_rays + d.verify_rays)
+        };
+        let (with, rays_with) = worst(true);
+        let (without, rays_without) = worst(false);
+        eprintln!(
+            "{rel} 64², 5k VPLs: worst pixel {with:.3} with the row refinement ({rays_with} rays), {without:.3} without ({rays_without})"
+        );
+        assert_eq!(rays_without, 0, "{rel}: the switch turns the step off");
+        assert!(rays_with > 0, "{rel}: the refinement traced nothing");
+        assert!(
+            with <= bound_with,
+            "{rel}: worst pixel {with} with refinement"
+        );
+        assert!(
+            without >= bound_without,
+            "{rel}: worst pixel {without} without refinement: the test no longer tests it"
+        );
+    }
+}
