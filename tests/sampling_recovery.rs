@@ -190,13 +190,15 @@ fn slice_errors(r: &Rendered, reference: &Rendered) -> Vec<f64> {
 fn flags_exactly_the_slices_whose_thin_shadows_the_samples_miss() {
     let dir = common::temp_dir("rods");
     let tracer_of = |s: &Scene| common::tracer(manylights::accel::Backend::Bvh, s);
-    // Sparse enough that the rods' shadows fall between samples; the corrector off, so that
-    // what the validation estimates is what the image shows.
+    // Sparse enough that the rods' shadows fall between samples; the corrector and the row
+    // refinement (which traces large guessed entries) off, so that what the validation
+    // estimates is what the image shows.
     let settings = |repair: bool| RenderSettings {
         method: MethodKind::SamplingRecovery,
         recovery: manylights::config::RecoveryParams {
             sample_rate: 0.02,
             boundary_tracing: false,
+            row_refinement: false,
             repair,
             ..Default::default()
         },

@@ -12,12 +12,14 @@
 //! unshadowed values), [`sampling`] (§2.4), [`prediction`] (§2.5), [`rank`] (§2.6),
 //! [`separation`] (§2.7, supplement §2) with
 //! [`recovery`] (which slices are separated, and whether the recovery or the prediction shades
-//! them), [`shade`] (§2.8). [`SamplingRecovery::slice`] is the list of the steps.
+//! them), [`shade`] (§2.8), and [`refine_rows`] (step 9, not in the paper).
+//! [`SamplingRecovery::slice`] is the list of the steps.
 //!
 //! Parameters (with defaults, see [`RecoveryParams`]): α = 0.0015, slice size 1024, cut cap
 //! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %
 //! of a batch's U, 4 rounds, slice error threshold 2 %, row error threshold 2 %, rank energy
-//! ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2.
+//! ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2, ε_row = 0.5 % with at most 1000
+//! splits per row.
 //!
 //! Deviations from the paper (each file lists its own):
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
@@ -48,6 +50,15 @@
 //!   where validation shows noisy predictions and kept only where it predicts held-out entries
 //!   better, changed no pixel on any of them (`--no-separation` gives the same images), so the
 //!   chart decides for the boundary corrector. `--no-boundary-tracing` is its ablation switch;
+//! - [choice] step 9, the per-row refinement ([`refine_rows`]): each row starts from the slice's
+//!   cut with the matrix's estimates and splits, Lightcuts-style (the same bound, loop and node
+//!   evaluation as `methods/lightcuts.rs`), its nodes whose bound exceeds ε_row of its radiance,
+//!   and traces its guessed entries with U above that. With every entry traced the slice cut
+//!   alone left worst pixels of 3.2 (thicket), 0.74 (glossy), 0.98 (corner-light); at 128², 10k
+//!   VPLs, seed 1 the step brings the worst pixels of all six stress scenes and the Cornell box
+//!   within 2× Lightcuts' at ε = 2 % (README, "Artefacts per method and scene"), at 1.5–2.9×
+//!   Lightcuts' rays; ε_row = 2 % leaves the glossy floor at 0.22 and the Cornell box at
+//!   0.36. `--no-row-refinement` is its ablation switch (stats JSON);
 //! - the flag: each column's validation batches (pooled over the rounds) estimate its error in
 //!   luminance; a slice is flagged when the sum over its columns exceeds
 //!   `slice_error_threshold` (2 %) of its radiance — the luminance-weighted mean relative error
