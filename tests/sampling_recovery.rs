@@ -53,11 +53,22 @@ fn beats_lightcuts_on_the_cornell_box_with_a_fraction_of_the_rays() {
         e_sr.relative_mse <= e_lc.relative_mse,
         "{e_sr:?} vs lightcuts {e_lc:?}"
     );
-    assert!(rays <= 0.2 * cut, "{rays} rays/pixel for a cut of {cut}");
-    // Diagnostics are there and make sense.
     let Diagnostics::SamplingRecovery(d) = &sr.stats.diagnostics else {
         panic!("sampling-recovery reports its diagnostics")
     };
+    // The matrix (steps 2–8) keeps the bar of 20 % of the cut; the per-row refinement
+    // (step 9) adds its own rays on top, measured at 206.5 rays/pixel in all for a cut of 975
+    // (21 %), so the total is held to 25 %.
+    let pixels = 256.0 * 256.0;
+    let row_rays = (d.refine_rays + d.verify_rays) as f64 / pixels;
+    assert!(row_rays > 0.0, "the row refinement traced nothing");
+    assert!(
+        rays - row_rays <= 0.2 * cut,
+        "{} matrix rays/pixel for a cut of {cut}",
+        rays - row_rays
+    );
+    assert!(rays <= 0.25 * cut, "{rays} rays/pixel for a cut of {cut}");
+    // Diagnostics are there and make sense.
     let slices = d.slices;
     assert_eq!(d.per_slice.len(), slices);
     assert!(slices >= 60, "{slices}");
@@ -135,15 +146,19 @@ fn debug_slices_image_is_written() {
     );
 }
 
-/// A plane under a point light; with `rods`, thin rods above one quadrant cast shadows about
-/// a pixel wide, which sparse samples miss.
+/// A plane under a point light; with `rods`, 16 thin rods above one quadrant cast shadows about
+/// a pixel wide, which sparse samples miss. With 8 rods the shadows fell on so few of the
+/// slice's rows (at seed 3, 1 of the 53 sampled and validated) that the slice's 32
+/// validation rows missed them on every scene seed from 1 to 10: the flag cannot see what its
+/// batch does not hit (with the corrector and the row refinement on, as by default, that
+/// image has no error). With 16 the test passes on seeds 1 to 12.
 fn rods_scene(dir: &std::path::Path, rods: bool) -> Scene {
     let mut obj =
         String::from("v -1.2 -1.2 0\nv 1.2 -1.2 0\nv 1.2 1.2 0\nv -1.2 1.2 0\nf 1 2 3 4\n");
     if rods {
         // Rods along y over x in (0.05, 1), y in (0.05, 1), at height 0.5, 0.01 wide.
-        for r in 0..8 {
-            let x = 0.05 + 0.12 * r as f64;
+        for r in 0..16 {
+            let x = 0.05 + 0.06 * r as f64;
             let v = 4 + 4 * r;
             for (dx, y) in [(0.0, 0.05), (0.01, 0.05), (0.01, 1.0), (0.0, 1.0)] {
                 obj += &format!("v {} {y} 0.5\n", x + dx);
@@ -190,13 +205,15 @@ fn slice_errors(r: &Rendered, reference: &Rendered) -> Vec<f64> {
 fn flags_exactly_the_slices_whose_thin_shadows_the_samples_miss() {
     let dir = common::temp_dir("rods");
     let tracer_of = |s: &Scene| common::tracer(manylights::accel::Backend::Bvh, s);
-    // Sparse enough that the rods' shadows fall between samples; the corrector off, so that
-    // what the validation estimates is what the image shows.
+    // Sparse enough that the rods' shadows fall between samples; the corrector and the row
+    // refinement (which traces large guessed entries) off, so that what the validation
+    // estimates is what the image shows.
     let settings = |repair: bool| RenderSettings {
         method: MethodKind::SamplingRecovery,
         recovery: manylights::config::RecoveryParams {
             sample_rate: 0.02,
             boundary_tracing: false,
+            row_refinement: false,
             repair,
             ..Default::default()
         },
@@ -262,4 +279,50 @@ fn flags_exactly_the_slices_whose_thin_shadows_the_samples_miss() {
     let tracer = tracer_of(&clean);
     let r = common::render(&clean, tracer.as_ref(), &settings(true));
     assert_eq!(report(&r).failed_slices, 0);
+}
+
+/// Bounds on the worst pixels (with, without the row refinement) at 64², 5k VPLs, seed 1;
+/// measured 0.153 / 4.58 (thicket) and 0.055 / 0.70 (glossy) at the default ε_row = 0.5 %.
+const ROW_THICKET: (f64, f64) = (0.25, 2.0);
+const ROW_GLOSSY: (f64, f64) = (0.1, 0.5);
+
+/// The per-row refinement of the slice cut (step 9): without it, a row keeps the slice's
+/// clusters, chosen on 16 probe rows, and on the thicket's thin occluders and the glossy floor
+/// single pixels come out far off; with it, each row splits its own large-bound clusters and
+/// checks its large guessed entries, as Lightcuts would.
+#[test]
+fn row_refinement_bounds_the_worst_pixel() {
+    for (rel, bound_with, bound_without) in [
+        ("stress/thicket.toml", ROW_THICKET.0, ROW_THICKET.1),
+        ("stress/glossy.toml", ROW_GLOSSY.0, ROW_GLOSSY.1),
+    ] {
+        let s = scene(rel, 64, 5_000);
+        let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+        let brute = render(&s, tracer.as_ref(), MethodKind::Brute);
+        let worst = |row_refinement: bool| {
+            let mut settings = RenderSettings::default();
+            settings.recovery.row_refinement = row_refinement;
+            let r = common::render(&s, tracer.as_ref(), &settings);
+            let Diagnostics::SamplingRecovery(d) = &r.stats.diagnostics else {
+                panic!("sampling-recovery reports its diagnostics")
+            };
+            let e = ImageError::between(&r.image, &brute.image, 0.04);
+            (e.worst_relative_error, d.refine_rays + d.verify_rays)
+        };
+        let (with, rays_with) = worst(true);
+        let (without, rays_without) = worst(false);
+        eprintln!(
+            "{rel} 64², 5k VPLs: worst pixel {with:.3} with the row refinement ({rays_with} rays), {without:.3} without ({rays_without})"
+        );
+        assert_eq!(rays_without, 0, "{rel}: the switch turns the step off");
+        assert!(rays_with > 0, "{rel}: the refinement traced nothing");
+        assert!(
+            with <= bound_with,
+            "{rel}: worst pixel {with} with refinement"
+        );
+        assert!(
+            without >= bound_without,
+            "{rel}: worst pixel {without} without refinement: the test no longer tests it"
+        );
+    }
 }

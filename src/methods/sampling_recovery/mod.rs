@@ -12,12 +12,14 @@
 //! unshadowed values), [`sampling`] (§2.4), [`prediction`] (§2.5), [`rank`] (§2.6),
 //! [`separation`] (§2.7, supplement §2) with
 //! [`recovery`] (which slices are separated, and whether the recovery or the prediction shades
-//! them), [`shade`] (§2.8). [`SamplingRecovery::slice`] is the list of the steps.
+//! them), [`shade`] (§2.8), and [`refine_rows`] (step 9, not in the paper).
+//! [`SamplingRecovery::slice`] is the list of the steps.
 //!
 //! Parameters (with defaults, see [`RecoveryParams`]): α = 0.0015, slice size 1024, cut cap
 //! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %
 //! of a batch's U, 4 rounds, slice error threshold 2 %, row error threshold 2 %, rank energy
-//! ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2.
+//! ≤ 99 % up to 32, 30 separation iterations to a change of 1e-2, ε_row = 0.5 % with at most 1000
+//! splits per row.
 //!
 //! Deviations from the paper (each file lists its own):
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
@@ -51,6 +53,15 @@
 //! - so the separation is off by default (`--separation` runs it): at the scenes' own
 //!   settings it took 30 % of the method's time on the Cornell box, 29 % on glossy and 55 % on
 //!   corner-light (the others had no noisy slice) and was chosen on no slice;
+//! - [choice] step 9, the per-row refinement ([`refine_rows`]): each row starts from the slice's
+//!   cut with the matrix's estimates and splits, Lightcuts-style (the same bound, loop and node
+//!   evaluation as `methods/lightcuts.rs`), its nodes whose bound exceeds ε_row of its radiance,
+//!   and traces its guessed entries with U above that. With every entry traced the slice cut
+//!   alone left worst pixels of 3.2 (thicket), 0.74 (glossy), 0.98 (corner-light); at 128², 10k
+//!   VPLs, seed 1 the step brings the worst pixels of all six stress scenes and the Cornell box
+//!   within 2× Lightcuts' at ε = 2 % (README, "Artefacts per method and scene"), at 1.5–2.9×
+//!   Lightcuts' rays; ε_row = 2 % leaves the glossy floor at 0.22 and the Cornell box at
+//!   0.36. `--no-row-refinement` is its ablation switch (stats JSON);
 //! - the flag: each column's validation batches (pooled over the rounds) estimate its error in
 //!   luminance; a slice is flagged when the sum over its columns exceeds
 //!   `slice_error_threshold` (2 %) of its radiance — the luminance-weighted mean relative error
@@ -63,6 +74,7 @@ pub mod matrix;
 pub mod prediction;
 pub mod rank;
 pub mod recovery;
+pub mod refine_rows;
 pub mod sampling;
 pub mod separation;
 pub mod shade;
@@ -121,6 +133,14 @@ pub struct SliceReport {
     pub boundary_rays: u64,
     /// Whether the recovered matrix shaded the slice (else the predicted one did).
     pub recovery_used: bool,
+    /// Rows whose own cut the row refinement split (step 9).
+    pub refined_rows: usize,
+    /// Rows whose refinement stopped at `row_max_splits`.
+    pub capped_rows: usize,
+    /// Shadow rays the row refinement traced for split nodes.
+    pub refine_rays: u64,
+    /// Shadow rays the row refinement traced to check guessed entries with a large U.
+    pub verify_rays: u64,
     /// Traced entries held out to choose between them.
     pub held_out: usize,
     /// Error (Frobenius, luminance) of the prediction on the held-out entries.
@@ -142,6 +162,14 @@ pub struct Report {
     pub repair_rays: u64,
     /// Shadow rays of the shadow-boundary corrector, over all slices.
     pub boundary_rays: u64,
+    /// Shadow rays of the row refinement's splits, over all slices.
+    pub refine_rays: u64,
+    /// Shadow rays of the row refinement's checks of guessed entries, over all slices.
+    pub verify_rays: u64,
+    /// Rows whose cut the row refinement split, over all slices.
+    pub refined_rows: usize,
+    /// Rows whose refinement stopped at the split cap.
+    pub capped_rows: usize,
     /// Mean columns per slice.
     pub mean_cut: f64,
     /// Mean traced share of the non-zero entries.
@@ -168,6 +196,10 @@ impl Report {
             failed_slices: per_slice.iter().filter(|r| r.failed).count(),
             repair_rays: per_slice.iter().map(|r| r.repair_rays).sum(),
             boundary_rays: per_slice.iter().map(|r| r.boundary_rays).sum(),
+            refine_rays: per_slice.iter().map(|r| r.refine_rays).sum(),
+            verify_rays: per_slice.iter().map(|r| r.verify_rays).sum(),
+            refined_rows: per_slice.iter().map(|r| r.refined_rows).sum(),
+            capped_rows: per_slice.iter().map(|r| r.capped_rows).sum(),
             mean_cut: mean(|r| r.cut as f64),
             mean_sampled_fraction: mean(|r| r.sampled_fraction),
             mean_rank: mean(|r| r.rank as f64),
@@ -180,9 +212,9 @@ impl Report {
 
 /// Per-slice seconds of each step (summed over slices, so thread-seconds).
 #[derive(Clone, Copy, Debug, Default)]
-struct StepTimes([f64; 7]);
+struct StepTimes([f64; 8]);
 
-const STEPS: [&str; 7] = [
+const STEPS: [&str; 8] = [
     "cut",
     "unshadowed",
     "rays",
@@ -190,6 +222,7 @@ const STEPS: [&str; 7] = [
     "svd",
     "separation",
     "shading",
+    "row refinement",
 ];
 
 struct SliceResult {
@@ -268,7 +301,7 @@ impl Method for SamplingRecovery {
 }
 
 impl SamplingRecovery {
-    /// Steps 2–8 for one slice.
+    /// Steps 2–9 for one slice.
     fn slice(
         &self,
         ctx: &Context,
@@ -407,8 +440,26 @@ impl SamplingRecovery {
 
         // Step 8: shading from the recovered matrix (or the predicted one, when it won).
         let recovered = separated.as_ref().filter(|_| choice.use_recovery);
-        let radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
+        let mut radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
         lap(&mut times, 6);
+
+        // Step 9: each row refines its own cut where its bounds are large.
+        let refined = if p.row_refinement {
+            refine_rows::refine_rows(
+                ctx,
+                tree,
+                &cut.nodes,
+                &mut matrix,
+                filled.d.as_slice(),
+                recovered,
+                p.row_epsilon,
+                p.row_max_splits,
+                &mut radiance,
+            )
+        } else {
+            refine_rows::RowRefinement::default()
+        };
+        lap(&mut times, 7);
 
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
         let traced_count = matrix.state.iter().filter(|e| e.is_sampled()).count();
@@ -431,6 +482,10 @@ impl SamplingRecovery {
                 repaired_columns: repaired.len(),
                 repair_rays,
                 boundary_rays,
+                refined_rows: refined.refined_rows,
+                capped_rows: refined.capped_rows,
+                refine_rays: refined.rays,
+                verify_rays: refined.verify_rays,
                 recovery_used: choice.use_recovery,
                 held_out: choice.held_out,
                 held_out_error_prediction: choice.prediction_error,
