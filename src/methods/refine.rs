@@ -128,9 +128,24 @@ impl<K: Ord + Copy> BoundedCut<K> {
         max: usize,
         split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
     ) {
+        self.refine_lazy(max, |_| None, split);
+    }
+
+    /// [`refine`](Self::refine) for a cut some of whose keys are only upper bounds of their
+    /// error bounds, cheaper to find: when such an entry is the largest, `tighten` gives its
+    /// exact bound (`None` for an entry already exact) and it goes back into the heap instead
+    /// of being split. As long as no loose key is below its exact bound, every split and the
+    /// stop are those of the exact keys (a loose entry on top bounds every exact key below it).
+    pub fn refine_lazy(
+        &mut self,
+        max: usize,
+        tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
+        split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+    ) {
         let mut by_bound = ByBound {
             total: &mut self.total,
             epsilon: self.epsilon,
+            tighten,
             split,
             id: PhantomData,
         };
@@ -157,15 +172,17 @@ impl<K: Ord + Copy> BoundedCut<K> {
     }
 }
 
-struct ByBound<'a, K, F> {
+struct ByBound<'a, K, G, F> {
     total: &'a mut DVec3,
     epsilon: f32,
+    tighten: G,
     split: F,
     id: PhantomData<fn() -> K>,
 }
 
-impl<K: Ord + Copy, F> Refinement for ByBound<'_, K, F>
+impl<K: Ord + Copy, G, F> Refinement for ByBound<'_, K, G, F>
 where
+    G: FnMut(&Ranked<K, Estimate>) -> Option<f32>,
     F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
 {
     type Id = K;
@@ -180,6 +197,10 @@ where
     }
 
     fn split(&mut self, e: Ranked<K, Estimate>, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
+        if let Some(key) = (self.tighten)(&e) {
+            heap.push(Ranked { key, ..e });
+            return;
+        }
         *self.total -= e.item.value.as_dvec3();
         for child in (self.split)(&e) {
             *self.total += child.item.value.as_dvec3();
@@ -231,6 +252,58 @@ mod tests {
             })
         });
         cut
+    }
+
+    #[test]
+    fn loose_keys_tightened_on_top_give_the_exact_cut() {
+        // Eight clusters with exact bounds b_k and estimates 1; the same cut refined from keys
+        // above b_k in another order (tightened when on top) splits the same clusters in the
+        // same order.
+        let exact = |id: u32| ((id * 37) % 11) as f32 / 10.0;
+        let run = |loose: bool| {
+            let mut cut = BoundedCut::new(0.05);
+            for id in 0..8u32 {
+                let key = if loose {
+                    4.0 * exact(id) + 1.0
+                } else {
+                    exact(id)
+                };
+                let item = Estimate {
+                    value: Vec3::ONE,
+                    visible: true,
+                };
+                cut.push(Ranked { key, id, item });
+            }
+            let (mut split, mut tightened) = (Vec::new(), 0);
+            cut.refine_lazy(
+                100,
+                |e| {
+                    (loose && e.id < 8 && e.key != exact(e.id)).then(|| {
+                        tightened += 1;
+                        exact(e.id)
+                    })
+                },
+                |e| {
+                    split.push(e.id);
+                    [0, 1].map(|c| Ranked {
+                        key: 0.0,
+                        id: 100 + 2 * e.id + c,
+                        item: Estimate {
+                            value: e.item.value * 0.5,
+                            visible: true,
+                        },
+                    })
+                },
+            );
+            (split, tightened, cut.sum_in_order(|&id| id))
+        };
+        let (exact_split, none, exact_sum) = run(false);
+        let (loose_split, tightened, loose_sum) = run(true);
+        assert_eq!(none, 0);
+        assert!(exact_split.len() == 4, "{exact_split:?}");
+        assert_eq!(loose_split, exact_split);
+        assert_eq!(loose_sum, exact_sum);
+        assert!(tightened >= 4, "{tightened}");
     }
 
     #[test]

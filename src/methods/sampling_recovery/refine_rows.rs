@@ -12,8 +12,13 @@
 //! the child sharing its parent's representative where the parent's visibility was traced (a
 //! predicted one is not reused: it is traced). The row's radiance is the refined cut's sum.
 //!
-//! Only the bounds are evaluated for every entry (as U was, in step 3); a row whose largest
-//! bound is already within ε_row of its total is left as the matrix shaded it.
+//! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
+//! node's bound over the block's box of points, cone of normals and BRDF peak
+//! ([`GatherCluster`], Multidimensional Lightcuts' bound), a 16th of the evaluations. A row
+//! whose largest loose bound is within ε_row of its total is left as the matrix shaded it;
+//! otherwise its cut starts from the loose keys and a node's own bound at the row is
+//! evaluated only when its loose key is the largest ([`BoundedCut::refine_lazy`]), so that the
+//! splits are those of the exact bounds.
 
 use glam::Vec3;
 
@@ -23,9 +28,78 @@ use super::matrix::{Entry, Reduced};
 use super::separation::Separated;
 use super::shade::visibility;
 use crate::light_tree::LightTree;
+use crate::light_tree::bounds::GatherCluster;
+use crate::light_tree::cone::Cone;
 use crate::methods::Context;
 use crate::methods::lightcuts::CutPoint;
 use crate::methods::refine::{BoundedCut, Estimate, Ranked};
+use crate::shading::brdf_peak;
+
+/// Rows per block of the loose bounds.
+pub const BLOCK: usize = 16;
+
+/// Margin of a loose bound over the exact ones it bounds, for the rounding of their different
+/// formulas.
+const LOOSE_MARGIN: f32 = 1.0 + 1e-4;
+
+/// Per block of [`BLOCK`] rows, per column: the node's bound over the block's points (0 for
+/// a leaf), row-major by block.
+fn block_bounds(ctx: &Context, tree: &LightTree, nodes: &[u32], matrix: &Reduced) -> Vec<f32> {
+    let mut out = Vec::with_capacity(matrix.m.div_ceil(BLOCK) * nodes.len());
+    for block in matrix.points.chunks(BLOCK) {
+        let mut cluster = GatherCluster {
+            lo: Vec3::INFINITY,
+            hi: Vec3::NEG_INFINITY,
+            cone: Cone::direction(block[0].normal),
+            brdf_max: Vec3::ZERO,
+        };
+        for gp in block {
+            cluster.lo = cluster.lo.min(gp.position);
+            cluster.hi = cluster.hi.max(gp.position);
+            cluster.cone = Cone::union(cluster.cone, Cone::direction(gp.normal));
+            let m = &ctx.scene.materials[gp.material as usize];
+            cluster.brdf_max = cluster.brdf_max.max(brdf_peak(m));
+        }
+        out.extend(nodes.iter().map(|&id| {
+            let node = tree.node(id);
+            if node.is_leaf() {
+                0.0
+            } else {
+                cluster.bound(node, ctx.shading.d_min2) * LOOSE_MARGIN
+            }
+        }));
+    }
+    out
+}
+
+/// The entries of up to [`BLOCK`] rows of a matrix, row by row.
+#[derive(Default)]
+struct Block {
+    state: Vec<Entry>,
+    u: Vec<f32>,
+    rgb: Vec<Vec3>,
+    vis: Vec<f64>,
+}
+
+impl Block {
+    /// The rows from `first` (at most [`BLOCK`] of them).
+    fn fill(&mut self, matrix: &Reduced, d: &[f64], recovery: Option<&Separated>, first: usize) {
+        let (n, rows) = (matrix.n, BLOCK.min(matrix.m - first));
+        self.state.resize(rows * n, Entry::Zero);
+        self.u.resize(rows * n, 0.0);
+        self.rgb.resize(rows * n, Vec3::ZERO);
+        self.vis.resize(rows * n, 0.0);
+        for j in 0..n {
+            for r in 0..rows {
+                let (k, b) = (matrix.at(first + r, j), r * n + j);
+                self.state[b] = matrix.state[k];
+                self.u[b] = matrix.u[k];
+                self.rgb[b] = matrix.u_rgb[k];
+                self.vis[b] = visibility(matrix, d, recovery, k);
+            }
+        }
+    }
+}
 
 /// What the refinement did to a slice.
 #[derive(Clone, Copy, Debug, Default)]
@@ -56,43 +130,54 @@ pub fn refine_rows(
 ) -> RowRefinement {
     let mut out = RowRefinement::default();
     let mut cut = BoundedCut::new(epsilon);
-    let mut bounds = vec![0.0f32; matrix.n];
+    let loose = block_bounds(ctx, tree, nodes, matrix);
+    // The slice's nodes by id, for the lazy bounds: (id, column).
+    let mut by_id: Vec<(u32, u32)> = nodes
+        .iter()
+        .enumerate()
+        .map(|(j, &id)| (id, j as u32))
+        .collect();
+    by_id.sort_unstable();
+    let mut exact = vec![false; matrix.n];
     let mut guessed: Vec<u32> = Vec::new();
     let mut check: Vec<(u32, u32)> = Vec::new();
+    // The block's entries row by row (the matrix is stored column by column, and a row's
+    // walk across its columns missed the cache on every entry): state, U, RGB U, visibility.
+    let n = matrix.n;
+    let mut block = Block::default();
     for (i, row_radiance) in radiance.iter_mut().enumerate() {
+        if i % BLOCK == 0 {
+            block.fill(matrix, d, recovery, i);
+        }
+        let row = (i % BLOCK) * n;
         let gp = matrix.points[i];
         let point = CutPoint::new(ctx, tree, &gp);
-        // Bounds first: most rows need no split, and no heap.
-        let mut largest = 0.0f32;
-        for (j, b) in bounds.iter_mut().enumerate() {
-            *b = point.bound(nodes[j]);
-            largest = largest.max(*b);
-        }
+        // Loose bounds first: most rows need no split, and no heap.
+        let bounds = &loose[(i / BLOCK) * n..][..n];
+        let largest = bounds.iter().fold(0.0f32, |a, &b| a.max(b));
         // A guessed visibility is a cluster's error too: up to its whole U. The row's untraced
         // entries with U > ε_row × its total are traced, and the row's radiance corrected.
         let mut total = luminance(*row_radiance);
         check.clear();
         check.extend(
-            (0..matrix.n as u32)
+            (0..n as u32)
                 .filter(|&j| {
-                    let k = matrix.at(i, j as usize);
-                    matrix.state[k] == Entry::Unknown && matrix.u[k] > epsilon * total
+                    let b = row + j as usize;
+                    block.state[b] == Entry::Unknown && block.u[b] > epsilon * total
                 })
                 .map(|j| (i as u32, j)),
         );
         if !check.is_empty() {
-            let before: Vec<f64> = check
-                .iter()
-                .map(|&(_, j)| visibility(matrix, d, recovery, matrix.at(i, j as usize)))
-                .collect();
             let rays_before = matrix.rays[i];
             matrix.trace(&check);
             out.verify_rays += (matrix.rays[i] - rays_before) as u64;
             let mut r = row_radiance.as_dvec3();
-            for (&(_, j), v0) in check.iter().zip(before) {
-                let k = matrix.at(i, j as usize);
+            for &(_, j) in &check {
+                let (k, b) = (matrix.at(i, j as usize), row + j as usize);
                 let v1 = visibility(matrix, d, recovery, k);
-                r += matrix.u_rgb[k].as_dvec3() * (v1 - v0);
+                r += block.rgb[b].as_dvec3() * (v1 - block.vis[b]);
+                block.state[b] = matrix.state[k];
+                block.vis[b] = v1;
             }
             *row_radiance = r.as_vec3();
             total = luminance(*row_radiance);
@@ -103,28 +188,38 @@ pub fn refine_rows(
         cut.clear();
         guessed.clear();
         for (j, &id) in nodes.iter().enumerate() {
-            let k = matrix.at(i, j);
-            let v = visibility(matrix, d, recovery, k);
-            if matrix.state[k] == Entry::Unknown {
+            let b = row + j;
+            if block.state[b] == Entry::Unknown {
                 guessed.push(id);
             }
             cut.push(Ranked {
                 key: bounds[j],
                 id,
                 item: Estimate {
-                    value: (matrix.u_rgb[k].as_dvec3() * v).as_vec3(),
-                    visible: matrix.state[k] == Entry::Visible,
+                    value: (block.rgb[b].as_dvec3() * block.vis[b]).as_vec3(),
+                    visible: block.state[b] == Entry::Visible,
                 },
             });
         }
         guessed.sort_unstable();
+        exact.fill(false);
         let mut rays = 0u32;
         let mut splits = 0usize;
-        cut.refine(nodes.len() + max_splits, |top| {
-            splits += 1;
-            let traced = guessed.binary_search(&top.id).is_err();
-            point.split(top, traced, &mut rays)
-        });
+        cut.refine_lazy(
+            nodes.len() + max_splits,
+            |top| {
+                // A node of the slice's cut not yet bounded at this row (split nodes' children
+                // are evaluated exactly).
+                let k = by_id.binary_search_by_key(&top.id, |&(id, _)| id).ok()?;
+                let j = by_id[k].1 as usize;
+                (!std::mem::replace(&mut exact[j], true)).then(|| point.bound(top.id))
+            },
+            |top| {
+                splits += 1;
+                let traced = guessed.binary_search(&top.id).is_err();
+                point.split(top, traced, &mut rays)
+            },
+        );
         if splits == 0 {
             continue;
         }
