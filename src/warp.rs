@@ -1,4 +1,4 @@
-//! Warps of uniform random numbers to directions.
+//! Warps of uniform random numbers to directions, and to indices of a discrete distribution.
 
 use std::f32::consts::PI;
 
@@ -21,10 +21,63 @@ pub fn sample_sphere(u1: f32, u2: f32) -> Vec3 {
     Vec3::new(r * phi.cos(), r * phi.sin(), z)
 }
 
+/// A discrete distribution over `0..n`, each index with probability ∝ its weight; sampled by
+/// inverting its cumulative distribution.
+#[derive(Clone, Debug, Default)]
+pub struct Discrete {
+    cdf: Vec<f64>,
+    pdf: Vec<f32>,
+}
+
+impl Discrete {
+    /// The distribution ∝ `weights` (non-negative, with a positive sum unless empty).
+    pub fn new(weights: &[f64]) -> Self {
+        let total: f64 = weights.iter().sum();
+        let mut acc = 0.0;
+        let cdf = weights
+            .iter()
+            .map(|w| {
+                acc += w / total;
+                acc
+            })
+            .collect();
+        let pdf = weights.iter().map(|w| (w / total) as f32).collect();
+        Self { cdf, pdf }
+    }
+
+    /// Whether there is no index to choose.
+    pub fn is_empty(&self) -> bool {
+        self.cdf.is_empty()
+    }
+
+    /// The probability of index `i`.
+    pub fn pdf(&self, i: usize) -> f32 {
+        self.pdf[i]
+    }
+
+    /// The index that the uniform number `u` in [0, 1) chooses (not empty).
+    pub fn sample(&self, u: f32) -> usize {
+        self.cdf
+            .partition_point(|&c| c <= u as f64)
+            .min(self.cdf.len() - 1)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::{Domain, Rng};
+
+    #[test]
+    fn discrete_samples_follow_the_weights() {
+        let d = Discrete::new(&[1.0, 0.0, 3.0]);
+        assert_eq!((d.pdf(0), d.pdf(1), d.pdf(2)), (0.25, 0.0, 0.75));
+        assert_eq!(d.sample(0.0), 0);
+        assert_eq!(d.sample(0.2499), 0);
+        assert_eq!(d.sample(0.25), 2);
+        assert_eq!(d.sample(0.9999999), 2);
+        assert!(Discrete::new(&[]).is_empty());
+    }
 
     #[test]
     fn cosine_samples_have_the_right_mean() {

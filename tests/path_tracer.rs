@@ -31,18 +31,6 @@ fn brute(spp: u32) -> RenderSettings {
     }
 }
 
-/// Where a camera ray meets the plane z = 0 (`None` off the 2.4 × 2.4 plane, or when it first
-/// meets the square of half-size `lamp` at height 0.5).
-fn plane_point(ray: &manylights::accel::Ray, lamp: f64) -> Option<DVec3> {
-    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
-    let at_lamp = o + d * ((0.5 - o.z) / d.z);
-    if at_lamp.x.abs() <= lamp && at_lamp.y.abs() <= lamp {
-        return None;
-    }
-    let p = o + d * (-o.z / d.z);
-    (p.x.abs() < 1.2 && p.y.abs() < 1.2).then_some(p)
-}
-
 /// The point light's closed form: L = k_d/π · I · h/d³ (k_d = 0.5, I = 1, h = 1).
 fn point_light_radiance(p: DVec3) -> f64 {
     let d = (DVec3::new(0.0, 0.0, 1.0) - p).length();
@@ -82,7 +70,7 @@ fn point_light_over_plane_matches_closed_form() {
             let pixel = samples[0].0 as usize;
             let points: Option<Vec<DVec3>> = samples
                 .iter()
-                .map(|(_, ray)| plane_point(ray, 0.0))
+                .map(|(_, ray)| common::ray_plane_point(ray, 0.0))
                 .collect();
             let Some(points) = points else { continue };
             let expected =
@@ -126,7 +114,7 @@ fn area_light_over_plane_matches_closed_form() {
     for y in 0..scene.camera.height {
         for x in 0..scene.camera.width {
             // Pixel centres that miss the lamp by a margin (its silhouette is a float call).
-            let Some(p) = plane_point(&camera.ray(x, y, 0.5, 0.5), 0.25 + 0.005) else {
+            let Some(p) = common::ray_plane_point(&camera.ray(x, y, 0.5, 0.5), 0.25 + 0.005) else {
                 continue;
             };
             let expected = area_light_radiance(p);

@@ -63,7 +63,7 @@ use crate::scene::{Material, Scene};
 use crate::shading::{brdf, direction_to, shadow_ray, unshadowed};
 use crate::stats::Phase;
 use crate::vpl::{self, Vpl};
-use crate::warp::sample_cosine;
+use crate::warp::{Discrete, sample_cosine};
 
 /// The path tracer.
 pub struct PathTracer;
@@ -75,10 +75,8 @@ pub const WAVEFRONT: usize = 256;
 struct Lights {
     /// Point and directional lights as exact VPLs: one shadow ray each per vertex.
     exact: Vec<Vpl>,
-    /// Cumulative probabilities of choosing each emitter triangle (`Scene::emitters` order).
-    cdf: Vec<f64>,
-    /// The probability of choosing each emitter triangle.
-    pick: Vec<f32>,
+    /// The choice of an emitter triangle (`Scene::emitters` order), ∝ its power.
+    pick: Discrete,
 }
 
 impl Lights {
@@ -88,24 +86,14 @@ impl Lights {
             .iter()
             .map(|&t| scene.area(t) as f64 * luminance(scene.material(t).ke) as f64)
             .collect();
-        let total: f64 = power.iter().sum();
-        let mut acc = 0.0;
-        let cdf = power
-            .iter()
-            .map(|p| {
-                acc += p / total;
-                acc
-            })
-            .collect();
         Self {
             exact: vpl::exact_lights(scene),
-            cdf,
-            pick: power.iter().map(|p| (p / total) as f32).collect(),
+            pick: Discrete::new(&power),
         }
     }
 
     fn has_emitters(&self) -> bool {
-        !self.cdf.is_empty()
+        !self.pick.is_empty()
     }
 
     /// A point on an emitter as an emitter VPL, and its density per unit area.
@@ -114,19 +102,16 @@ impl Lights {
             return None;
         }
         let (u0, u1, u2) = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= u0 as f64)
-            .min(self.cdf.len() - 1);
+        let i = self.pick.sample(u0);
         let t = scene.emitters[i];
-        let v = vpl::emitter_vpl(scene, t, self.pick[i], u1, u2);
-        Some((v, self.pick[i] / scene.area(t)))
+        let v = vpl::emitter_vpl(scene, t, self.pick.pdf(i), u1, u2);
+        Some((v, self.pick.pdf(i) / scene.area(t)))
     }
 
     /// The density per unit area with which [`Lights::sample`] picks a point on triangle `t`.
     fn area_pdf(&self, scene: &Scene, t: u32) -> f32 {
         match scene.emitters.binary_search(&t) {
-            Ok(i) => self.pick[i] / scene.area(t),
+            Ok(i) => self.pick.pdf(i) / scene.area(t),
             Err(_) => 0.0,
         }
     }

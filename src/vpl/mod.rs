@@ -24,7 +24,7 @@ use crate::color::luminance;
 use crate::offset::{point_offset, spawn_ray, surface_point};
 use crate::rng::{Domain, Rng};
 use crate::scene::{Scene, VplSettings};
-use crate::warp::{sample_cosine, sample_sphere};
+use crate::warp::{Discrete, sample_cosine, sample_sphere};
 
 /// How a VPL emits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -82,8 +82,8 @@ enum LightRef {
 /// Chooses a light with probability ∝ its power (luminance).
 struct LightSampler {
     lights: Vec<LightRef>,
-    cdf: Vec<f64>,
-    pdf: Vec<f32>,
+    /// The choice of a light of `lights`, ∝ its power.
+    pick: Discrete,
     /// Centre and radius of the scene's bounding sphere (for directional lights).
     center: Vec3,
     radius: f32,
@@ -106,31 +106,17 @@ impl LightSampler {
             lights.push(LightRef::Directional(i));
             power.push(PI as f64 * (radius * radius) as f64 * luminance(l.irradiance) as f64);
         }
-        let total: f64 = power.iter().sum();
-        let mut acc = 0.0;
-        let cdf = power
-            .iter()
-            .map(|p| {
-                acc += p / total;
-                acc
-            })
-            .collect();
-        let pdf = power.iter().map(|p| (p / total) as f32).collect();
         Self {
             lights,
-            cdf,
-            pdf,
+            pick: Discrete::new(&power),
             center,
             radius,
         }
     }
 
     fn sample(&self, u: f32) -> (LightRef, f32) {
-        let i = self
-            .cdf
-            .partition_point(|&c| c <= u as f64)
-            .min(self.lights.len() - 1);
-        (self.lights[i], self.pdf[i])
+        let i = self.pick.sample(u);
+        (self.lights[i], self.pick.pdf(i))
     }
 }
 

@@ -126,6 +126,11 @@ pub fn bits(image: &manylights::film::Image) -> Vec<u32> {
 /// which hides the plane).
 pub fn plane_point(scene: &Scene, x: u32, y: u32, lamp: f64) -> Option<glam::DVec3> {
     let ray = manylights::camera::Camera::new(&scene.camera).ray(x, y, 0.5, 0.5);
+    ray_plane_point(&ray, lamp)
+}
+
+/// [`plane_point`] of any camera ray.
+pub fn ray_plane_point(ray: &manylights::accel::Ray, lamp: f64) -> Option<glam::DVec3> {
     let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
     let at_lamp = o + d * ((0.5 - o.z) / d.z);
     if at_lamp.x.abs() <= lamp && at_lamp.y.abs() <= lamp {
