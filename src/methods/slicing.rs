@@ -47,7 +47,8 @@ pub fn keys(points: &[GatherPoint], s: f32) -> Vec<RowKey> {
         .collect()
 }
 
-fn coord(k: &RowKey, d: usize) -> f32 {
+/// Coordinate `d` of the 6-D key (0–2 position, 3–5 scaled normal).
+pub fn coord(k: &RowKey, d: usize) -> f32 {
     if d < 3 { k.p[d] } else { k.sn[d - 3] }
 }
 

@@ -18,7 +18,7 @@
 use nalgebra::DMatrix;
 
 use super::matrix::{Entry, Reduced};
-use super::slicing::RowKey;
+use super::slicing::{RowKey, coord};
 
 /// Nearest rows kept per row.
 pub const NEIGHBOURS: usize = 24;
@@ -37,24 +37,9 @@ pub struct RowNeighbours {
 }
 
 impl RowNeighbours {
-    /// The neighbour lists of `keys` (brute force: slices are small).
+    /// The neighbour lists of `keys`.
     pub fn new(keys: &[RowKey]) -> Self {
-        let lists: Vec<Vec<(u32, f32)>> = (0..keys.len())
-            .map(|i| {
-                let mut d: Vec<(u32, f32)> = (0..keys.len())
-                    .filter(|&r| r != i)
-                    .map(|r| (r as u32, keys[i].distance2(&keys[r])))
-                    .collect();
-                let k = NEIGHBOURS.min(d.len());
-                if k < d.len() {
-                    d.select_nth_unstable_by(k, |a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-                    d.truncate(k);
-                }
-                d.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-                d.iter_mut().for_each(|e| e.1 = e.1.sqrt());
-                d
-            })
-            .collect();
+        let lists = nearest_rows(keys, NEIGHBOURS);
         let mut nearest: Vec<f32> = lists
             .iter()
             .filter_map(|l| l.first().map(|e| e.1))
@@ -92,6 +77,96 @@ impl RowNeighbours {
         let (a, b) = (self.mask_at[i] as usize, self.mask_at[i + 1] as usize);
         (self.mask_first[i] as usize, &self.masks[a..b])
     }
+}
+
+/// Each row's `k` nearest other rows, nearest first, with distances; ties go to the smaller
+/// index, so the lists are those of comparing every pair.
+///
+/// A sweep: the rows sorted on the axis of the largest spread, each row's candidates are
+/// taken in order of their distance along that axis, alternating sides, until that distance
+/// alone exceeds the k-th nearest found (a squared sum of non-negative terms is at least each
+/// term, in floating point too, so nothing nearer is left).
+fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
+    use std::collections::BinaryHeap;
+    /// A candidate, ordered by distance, then index.
+    #[derive(PartialEq)]
+    struct Near(f32, u32);
+    impl Eq for Near {}
+    impl PartialOrd for Near {
+        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for Near {
+        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+            self.0.total_cmp(&o.0).then(self.1.cmp(&o.1))
+        }
+    }
+    let spread = |d: usize| {
+        let (lo, hi) = keys
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), key| {
+                let x = coord(key, d);
+                (lo.min(x), hi.max(x))
+            });
+        hi - lo
+    };
+    let axis = (0..6)
+        .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
+        .unwrap_or(0);
+    let along: Vec<f32> = keys.iter().map(|key| coord(key, axis)).collect();
+    let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+    order.sort_unstable_by(|&a, &b| {
+        along[a as usize]
+            .total_cmp(&along[b as usize])
+            .then(a.cmp(&b))
+    });
+    let k = k.min(keys.len().saturating_sub(1));
+    let mut heap: BinaryHeap<Near> = BinaryHeap::with_capacity(k + 1);
+    let mut lists = vec![Vec::new(); keys.len()];
+    for (t, &i) in order.iter().enumerate() {
+        let (key, x) = (&keys[i as usize], along[i as usize]);
+        heap.clear();
+        let gap = |r: u32| {
+            let d = x - along[r as usize];
+            d * d
+        };
+        let (mut left, mut right) = (t, t + 1);
+        loop {
+            let l = (left > 0).then(|| order[left - 1]);
+            let r = order.get(right).copied();
+            let next = match (l, r) {
+                (Some(a), Some(b)) if gap(a) <= gap(b) => {
+                    left -= 1;
+                    a
+                }
+                (_, Some(b)) => {
+                    right += 1;
+                    b
+                }
+                (Some(a), None) => {
+                    left -= 1;
+                    a
+                }
+                (None, None) => break,
+            };
+            if heap.len() == k && heap.peek().is_some_and(|w| gap(next) > w.0) {
+                break;
+            }
+            let c = Near(key.distance2(&keys[next as usize]), next);
+            if heap.len() < k {
+                heap.push(c);
+            } else if heap.peek().is_some_and(|w| c < *w) {
+                heap.pop();
+                heap.push(c);
+            }
+        }
+        let mut list: Vec<(u32, f32)> = heap.drain().map(|Near(d, r)| (r, d)).collect();
+        list.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        list.iter_mut().for_each(|e| e.1 = e.1.sqrt());
+        lists[i as usize] = list;
+    }
+    lists
 }
 
 /// Which entries of a matrix are traced, and which of those are visible, as bit sets by
@@ -526,6 +601,58 @@ mod tests {
                 }
             }
             seen
+        }
+    }
+
+    /// Every pair compared: the lists the sweep must reproduce.
+    fn nearest_by_every_pair(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
+        (0..keys.len())
+            .map(|i| {
+                let mut d: Vec<(u32, f32)> = (0..keys.len())
+                    .filter(|&r| r != i)
+                    .map(|r| (r as u32, keys[i].distance2(&keys[r])))
+                    .collect();
+                d.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                d.truncate(k);
+                d.iter_mut().for_each(|e| e.1 = e.1.sqrt());
+                d
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sweep_finds_the_nearest_rows_of_every_pair() {
+        let mut rng = Rng::new(5, Domain::Method, 0);
+        for (m, grid) in [
+            (1, false),
+            (2, false),
+            (25, false),
+            (300, false),
+            (700, true),
+        ] {
+            // On a grid, many distances tie: the smaller index must win them.
+            let keys: Vec<RowKey> = (0..m)
+                .map(|i| {
+                    let mut v = || {
+                        if grid {
+                            rng.below(6) as f32 * 0.25
+                        } else {
+                            rng.next_f32()
+                        }
+                    };
+                    RowKey {
+                        p: Vec3::new(v(), v(), 0.1 * v()),
+                        sn: Vec3::new(0.0, 0.3 * v(), if i % 7 == 0 { 0.5 } else { 0.0 }),
+                    }
+                })
+                .collect();
+            for k in [1, 5, NEIGHBOURS, 400] {
+                assert_eq!(
+                    nearest_rows(&keys, k),
+                    nearest_by_every_pair(&keys, k),
+                    "{m} rows, k = {k}, grid {grid}"
+                );
+            }
         }
     }
 
