@@ -10,7 +10,7 @@
 use glam::Vec3;
 
 use super::Node;
-use super::cone::{Cone, max_cos_cone_box, max_cos_cone_cone, max_cos_in_box};
+use super::cone::{AxisFrame, Cone, max_cos_cone_box, max_cos_cone_cone};
 use crate::color::luminance;
 use crate::gather::GatherPoint;
 use crate::scene::Material;
@@ -38,18 +38,24 @@ pub struct Receiver {
     pub glossy: Vec3,
     /// Phong exponent.
     pub ns: f32,
+    /// The frames of `n` and `wr`, for the angles to a node's box.
+    n_frame: AxisFrame,
+    wr_frame: AxisFrame,
 }
 
 impl Receiver {
     /// The receiver of gather point `gp` with material `m`.
     pub fn new(gp: &GatherPoint, m: &Material) -> Self {
+        let wr = 2.0 * gp.normal.dot(gp.wo) * gp.normal - gp.wo;
         Self {
             x: gp.position,
             n: gp.normal,
-            wr: 2.0 * gp.normal.dot(gp.wo) * gp.normal - gp.wo,
+            wr,
             diffuse: diffuse_part(m),
             glossy: lobe_peak(m),
             ns: m.ns,
+            n_frame: AxisFrame::new(gp.normal),
+            wr_frame: AxisFrame::new(wr),
         }
     }
 
@@ -72,7 +78,7 @@ impl Receiver {
             return luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i;
         }
         let (lo, hi) = (node.lo - self.x, node.hi - self.x);
-        let cos_i = max_cos_in_box(self.n, lo, hi);
+        let cos_i = self.n_frame.max_cos_in_box(lo, hi);
         if cos_i <= 0.0 {
             return 0.0;
         }
@@ -87,7 +93,7 @@ impl Receiver {
             _ => 1.0,
         };
         let lobe = if glossy {
-            max_cos_in_box(self.wr, lo, hi).powf(self.ns)
+            self.wr_frame.max_cos_in_box(lo, hi).powf(self.ns)
         } else {
             0.0
         };

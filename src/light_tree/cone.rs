@@ -105,18 +105,50 @@ fn rotate(v: Vec3, axis: Vec3, angle: f32) -> Vec3 {
 /// least distance of that extent from the z axis.
 #[inline]
 pub fn max_cos_in_box(axis: Vec3, lo: Vec3, hi: Vec3) -> f32 {
-    if lo.cmple(Vec3::ZERO).all() && hi.cmpge(Vec3::ZERO).all() {
-        return 1.0;
+    AxisFrame::new(axis).max_cos_in_box(lo, hi)
+}
+
+/// An axis with its orthonormal frame (and their absolute values), for many
+/// [`max_cos_in_box`] of one axis: a receiver's normal against every node it is bounded by.
+#[derive(Clone, Copy, Debug)]
+pub struct AxisFrame {
+    axis: Vec3,
+    abs_axis: Vec3,
+    t: Vec3,
+    abs_t: Vec3,
+    b: Vec3,
+    abs_b: Vec3,
+}
+
+impl AxisFrame {
+    /// The frame of the unit vector `axis`.
+    pub fn new(axis: Vec3) -> Self {
+        let (t, b) = axis.any_orthonormal_pair();
+        Self {
+            axis,
+            abs_axis: axis.abs(),
+            t,
+            abs_t: t.abs(),
+            b,
+            abs_b: b.abs(),
+        }
     }
-    let (c, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-    let z1 = c.dot(axis) + h.dot(axis.abs());
-    if z1 <= 0.0 {
-        return 0.0;
+
+    /// [`max_cos_in_box`] of this axis.
+    #[inline]
+    pub fn max_cos_in_box(&self, lo: Vec3, hi: Vec3) -> f32 {
+        if lo.cmple(Vec3::ZERO).all() && hi.cmpge(Vec3::ZERO).all() {
+            return 1.0;
+        }
+        let (c, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        let z1 = c.dot(self.axis) + h.dot(self.abs_axis);
+        if z1 <= 0.0 {
+            return 0.0;
+        }
+        let dx = (c.dot(self.t).abs() - h.dot(self.abs_t)).max(0.0);
+        let dy = (c.dot(self.b).abs() - h.dot(self.abs_b)).max(0.0);
+        (z1 / (z1 * z1 + dx * dx + dy * dy).sqrt()).min(1.0)
     }
-    let (t, b) = axis.any_orthonormal_pair();
-    let dx = (c.dot(t).abs() - h.dot(t.abs())).max(0.0);
-    let dy = (c.dot(b).abs() - h.dot(b.abs())).max(0.0);
-    (z1 / (z1 * z1 + dx * dx + dy * dy).sqrt()).min(1.0)
 }
 
 /// An upper bound of `cos ∠(n, v)` for `n` in `cone` and `v` in the box `[lo, hi]`, ≥ 0:
