@@ -7,7 +7,6 @@
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use std::marker::PhantomData;
 
 use glam::{DVec3, Vec3};
 
@@ -95,6 +94,10 @@ pub struct Estimate {
 /// 2005 §3).
 pub struct BoundedCut<K> {
     heap: BinaryHeap<Ranked<K, Estimate>>,
+    /// Clusters kept out of the heap until their key could be the largest above ε × the
+    /// total ([`hold`](Self::hold)), and the largest of their keys.
+    held: Vec<Ranked<K, Estimate>>,
+    held_max: f32,
     total: DVec3,
     epsilon: f32,
 }
@@ -104,6 +107,8 @@ impl<K: Ord + Copy> BoundedCut<K> {
     pub fn new(epsilon: f32) -> Self {
         Self {
             heap: BinaryHeap::new(),
+            held: Vec::new(),
+            held_max: f32::NEG_INFINITY,
             total: DVec3::ZERO,
             epsilon,
         }
@@ -112,6 +117,8 @@ impl<K: Ord + Copy> BoundedCut<K> {
     /// Empty the cut, keeping its memory.
     pub fn clear(&mut self) {
         self.heap.clear();
+        self.held.clear();
+        self.held_max = f32::NEG_INFINITY;
         self.total = DVec3::ZERO;
     }
 
@@ -119,6 +126,22 @@ impl<K: Ord + Copy> BoundedCut<K> {
     pub fn push(&mut self, e: Ranked<K, Estimate>) {
         self.total += e.item.value.as_dvec3();
         self.heap.push(e);
+    }
+
+    /// Add a cluster that is unlikely to be split (its key small against ε × the total): it is
+    /// kept out of the heap, and all such clusters enter it only when the largest of their
+    /// keys exceeds ε × the total and is not below the heap's largest, so the splits and the
+    /// stop are those of [`push`](Self::push) without the heap work for a cut's many fine
+    /// clusters.
+    pub fn hold(&mut self, e: Ranked<K, Estimate>) {
+        self.total += e.item.value.as_dvec3();
+        self.held_max = self.held_max.max(e.key);
+        self.held.push(e);
+    }
+
+    /// ε × the running total's luminance: the bound a cluster may keep.
+    fn threshold(&self) -> f32 {
+        self.epsilon * luminance(self.total.as_vec3())
     }
 
     /// Refine until every bound is within ε of the estimate or the cut holds `max` clusters;
@@ -139,73 +162,52 @@ impl<K: Ord + Copy> BoundedCut<K> {
     pub fn refine_lazy(
         &mut self,
         max: usize,
-        tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
-        split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+        mut tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
+        mut split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
     ) {
-        let mut by_bound = ByBound {
-            total: &mut self.total,
-            epsilon: self.epsilon,
-            tighten,
-            split,
-            id: PhantomData,
-        };
-        refine(&mut by_bound, &mut self.heap, max);
+        while self.len() < max {
+            let threshold = self.threshold();
+            // A held cluster could be the largest one that is not fine: they all join.
+            if self.held_max > threshold
+                && self.heap.peek().is_none_or(|top| self.held_max >= top.key)
+            {
+                self.heap.extend(self.held.drain(..));
+                self.held_max = f32::NEG_INFINITY;
+            }
+            let Some(top) = self.heap.peek() else { break };
+            if top.key <= threshold || top.key <= 0.0 {
+                break;
+            }
+            let top = self.heap.pop().expect("peeked");
+            if let Some(key) = tighten(&top) {
+                self.heap.push(Ranked { key, ..top });
+                continue;
+            }
+            self.total -= top.item.value.as_dvec3();
+            for child in split(&top) {
+                self.total += child.item.value.as_dvec3();
+                self.heap.push(child);
+            }
+        }
     }
 
     /// Clusters in the cut.
     pub fn len(&self) -> usize {
-        self.heap.len()
+        self.heap.len() + self.held.len()
     }
 
     /// Whether the cut is empty.
     pub fn is_empty(&self) -> bool {
-        self.heap.is_empty()
+        self.len() == 0
     }
 
     /// The cut's estimate, summed afresh in the order of `order` (the running total only
     /// steers refinement), so that it does not depend on the heap's layout.
     pub fn sum_in_order<O: Ord>(&self, order: impl Fn(&K) -> O) -> Vec3 {
-        let mut entries: Vec<&Ranked<K, Estimate>> = self.heap.iter().collect();
+        let mut entries: Vec<&Ranked<K, Estimate>> = self.heap.iter().chain(&self.held).collect();
         entries.sort_unstable_by_key(|e| order(&e.id));
         let sum: DVec3 = entries.iter().map(|e| e.item.value.as_dvec3()).sum();
         sum.as_vec3()
-    }
-}
-
-struct ByBound<'a, K, G, F> {
-    total: &'a mut DVec3,
-    epsilon: f32,
-    tighten: G,
-    split: F,
-    id: PhantomData<fn() -> K>,
-}
-
-impl<K: Ord + Copy, G, F> Refinement for ByBound<'_, K, G, F>
-where
-    G: FnMut(&Ranked<K, Estimate>) -> Option<f32>,
-    F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
-{
-    type Id = K;
-    type Item = Estimate;
-
-    fn size(&self, heap_len: usize) -> usize {
-        heap_len
-    }
-
-    fn is_fine(&self, largest: &Ranked<K, Estimate>) -> bool {
-        largest.key <= self.epsilon * luminance(self.total.as_vec3()) || largest.key <= 0.0
-    }
-
-    fn split(&mut self, e: Ranked<K, Estimate>, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
-        if let Some(key) = (self.tighten)(&e) {
-            heap.push(Ranked { key, ..e });
-            return;
-        }
-        *self.total -= e.item.value.as_dvec3();
-        for child in (self.split)(&e) {
-            *self.total += child.item.value.as_dvec3();
-            heap.push(child);
-        }
     }
 }
 
@@ -304,6 +306,50 @@ mod tests {
         assert_eq!(loose_split, exact_split);
         assert_eq!(loose_sum, exact_sum);
         assert!(tightened >= 4, "{tightened}");
+    }
+
+    #[test]
+    fn held_clusters_split_as_if_they_were_in_the_heap() {
+        use crate::rng::{Domain, Rng};
+        // Children lose most of their parent's value, so the total falls and held clusters
+        // that were fine at the start must be split later.
+        let run = |bar: f32, seed: u64| {
+            let mut rng = Rng::new(seed, Domain::Method, 0);
+            let mut cut = BoundedCut::new(0.05);
+            for id in 0..200u32 {
+                let key = rng.next_f32() * 10.0;
+                let value = Vec3::splat(rng.next_f32());
+                let e = Ranked {
+                    key,
+                    id,
+                    item: Estimate {
+                        value,
+                        visible: true,
+                    },
+                };
+                if key > bar { cut.push(e) } else { cut.hold(e) }
+            }
+            let mut split = Vec::new();
+            cut.refine(1000, |e| {
+                split.push(e.id);
+                [0, 1].map(|c| Ranked {
+                    key: e.key * 0.3,
+                    id: 1000 + 2 * e.id + c,
+                    item: Estimate {
+                        value: e.item.value * 0.2,
+                        visible: true,
+                    },
+                })
+            });
+            (split, cut.len(), cut.sum_in_order(|&id| id))
+        };
+        for seed in 0..4 {
+            let all = run(-1.0, seed);
+            assert!(all.0.len() > 20, "{}", all.0.len());
+            for bar in [2.0, 5.0, 8.0, 100.0] {
+                assert_eq!(run(bar, seed), all, "bar {bar}, seed {seed}");
+            }
+        }
     }
 
     #[test]

@@ -192,14 +192,20 @@ pub fn refine_rows(
             if block.state[b] == Entry::Unknown {
                 guessed.push(id);
             }
-            cut.push(Ranked {
+            let entry = Ranked {
                 key: bounds[j],
                 id,
                 item: Estimate {
                     value: (block.rgb[b].as_dvec3() * block.vis[b]).as_vec3(),
                     visible: block.state[b] == Entry::Visible,
                 },
-            });
+            };
+            // Most of a row's nodes are fine at its radiance: no heap for them.
+            if entry.key > epsilon * total {
+                cut.push(entry);
+            } else {
+                cut.hold(entry);
+            }
         }
         guessed.sort_unstable();
         exact.fill(false);
