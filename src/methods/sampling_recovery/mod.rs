@@ -409,7 +409,7 @@ impl SamplingRecovery {
         // Step 5b: prediction of the rest (D, Q).
         let filled = {
             let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
-            prediction::fill(&matrix, &predictor, &votes)
+            prediction::fill(&matrix, &predictor, &votes, noisy)
         };
         held.restore(&mut matrix);
         lap(&mut times, 3);

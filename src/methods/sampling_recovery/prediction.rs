@@ -217,35 +217,43 @@ impl TracedBits {
     /// The traced rows of column `j` nearest to row `i` in kd order: the two before it and
     /// the two from it on (row `i` itself dropped), ascending — the rows the prediction falls
     /// back on when none of the row's neighbours is traced.
-    fn nearest_traced(&self, j: usize, i: usize, m: usize) -> impl Iterator<Item = u32> {
+    fn nearest_traced(&self, j: usize, i: usize) -> impl Iterator<Item = u32> {
         let col = &self.col_sampled[j * self.col_words..(j + 1) * self.col_words];
-        let bit = |r: usize| col[r / 64] >> (r % 64) & 1 == 1;
-        // Two before i, scanning down; up to two from i on, scanning up.
+        // Two before i, nearest first: the highest set bits below it.
         let mut before = [u32::MAX; 2];
-        let (mut found, mut r) = (0, i);
-        while found < 2 && r > 0 {
-            r -= 1;
-            if r % 64 == 63 && col[r / 64] == 0 {
-                r -= 63;
-                continue;
-            }
-            if bit(r) {
-                before[1 - found] = r as u32;
+        let (mut found, mut w) = (0, i / 64);
+        let mut word = match i % 64 {
+            0 => 0,
+            b => col[w] & (u64::MAX >> (64 - b)),
+        };
+        loop {
+            while word != 0 && found < 2 {
+                let b = 63 - word.leading_zeros();
+                before[1 - found] = (w * 64) as u32 + b;
                 found += 1;
+                word &= !(1u64 << b);
             }
+            if found == 2 || w == 0 {
+                break;
+            }
+            w -= 1;
+            word = col[w];
         }
+        // Up to two from i on: the lowest set bits at or above it.
         let mut after = [u32::MAX; 2];
-        let (mut found, mut r) = (0, i);
-        while found < 2 && r < m {
-            if r % 64 == 0 && col[r / 64] == 0 {
-                r += 64;
-                continue;
-            }
-            if bit(r) {
-                after[found] = r as u32;
+        let (mut found, mut w) = (0, i / 64);
+        let mut word = col[w] & (u64::MAX << (i % 64));
+        loop {
+            while word != 0 && found < 2 {
+                after[found] = (w * 64) as u32 + word.trailing_zeros();
                 found += 1;
+                word &= word - 1;
             }
-            r += 1;
+            w += 1;
+            if found == 2 || w >= col.len() {
+                break;
+            }
+            word = col[w];
         }
         before
             .into_iter()
@@ -322,7 +330,7 @@ impl<'a> Predictor<'a> {
         }
         if weight == 0.0 {
             // None near: the nearest traced rows in kd order, two on each side.
-            for r in self.bits.nearest_traced(j, i, matrix.m) {
+            for r in self.bits.nearest_traced(j, i) {
                 let w = 1.0 / (self.keys[i].distance2(&self.keys[r as usize]).sqrt() + h);
                 weight += w;
                 if matrix.state[matrix.at(r as usize, j)] == Entry::Visible {
@@ -377,7 +385,7 @@ impl Predictor<'_> {
         }
         if !any_near {
             // None near: the nearest traced rows in kd order, two on each side.
-            for r in self.bits.nearest_traced(j, i, matrix.m) {
+            for r in self.bits.nearest_traced(j, i) {
                 let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
                 seen.visible |= visible;
                 seen.blocked |= !visible;
@@ -507,19 +515,23 @@ pub struct Filled {
     /// D: traced entries exact, untraced ones `U_ij` where predicted visible, else 0.
     pub d: DMatrix<f64>,
     /// Q: ±1/U_ij on untraced entries predicted visible / blocked (0 where U ≈ 0 and on
-    /// traced entries), the weights of the separation's sphere constraint (methods.md §2.7).
+    /// traced entries), the weights of the separation's sphere constraint (methods.md §2.7);
+    /// 0 × 0 unless asked for.
     pub q: DMatrix<f64>,
-    /// Which entries are traced (exact).
+    /// Which entries are traced (exact); empty unless asked for.
     pub traced: Vec<bool>,
 }
 
-/// Fill D and Q: every untraced entry predicted from its vote in `votes` (from
-/// [`correct`]), or by `predictor` where that is NaN (entries held out after the votes).
-pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32]) -> Filled {
+/// Fill D, and with `separation` Q and the traced entries (the separation's inputs; two
+/// more m × n arrays that nothing else reads): every untraced entry predicted from its vote
+/// in `votes` (from [`correct`]), or by `predictor` where that is NaN (entries held out after
+/// the votes).
+pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32], separation: bool) -> Filled {
     let (m, n) = (matrix.m, matrix.n);
     let mut d = DMatrix::<f64>::zeros(m, n);
-    let mut q = DMatrix::<f64>::zeros(m, n);
-    let mut traced = vec![false; m * n];
+    let (qm, qn) = if separation { (m, n) } else { (0, 0) };
+    let mut q = DMatrix::<f64>::zeros(qm, qn);
+    let mut traced = vec![false; qm * qn];
     let u_max = matrix.u.iter().copied().fold(0.0f32, f32::max) as f64;
     for j in 0..n {
         for i in 0..m {
@@ -529,9 +541,12 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32]) -> Filled {
                 Entry::Zero => {}
                 Entry::Visible => {
                     d[k] = u;
-                    traced[k] = true;
+                    if separation {
+                        traced[k] = true;
+                    }
                 }
-                Entry::Blocked => traced[k] = true,
+                Entry::Blocked if separation => traced[k] = true,
+                Entry::Blocked => {}
                 Entry::Unknown => {
                     let v = match votes[k] {
                         v if v.is_nan() => predictor.vote(matrix, i, j),
@@ -539,7 +554,7 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32]) -> Filled {
                     };
                     let visible = v >= 0.5;
                     d[k] = if visible { u } else { 0.0 };
-                    if u > 1e-6 * u_max {
+                    if separation && u > 1e-6 * u_max {
                         q[k] = if visible { 1.0 / u } else { -1.0 / u };
                     }
                 }
