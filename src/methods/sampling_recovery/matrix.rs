@@ -145,15 +145,22 @@ impl<'a> Reduced<'a> {
 
     /// Entries of column `j` that are still unknown.
     pub fn unknown_rows(&self, j: usize) -> Vec<u32> {
+        let column = &self.state[self.at(0, j)..self.at(0, j) + self.m];
         (0..self.m as u32)
-            .filter(|&i| self.state[self.at(i as usize, j)] == Entry::Unknown)
+            .filter(|&i| column[i as usize] == Entry::Unknown)
             .collect()
+    }
+
+    /// Whether column `j` has an entry still unknown.
+    pub fn has_unknown(&self, j: usize) -> bool {
+        self.state[self.at(0, j)..self.at(0, j) + self.m].contains(&Entry::Unknown)
     }
 
     /// Number of non-zero entries of column `j`.
     pub fn nonzero(&self, j: usize) -> usize {
-        (0..self.m)
-            .filter(|&i| self.state[self.at(i, j)] != Entry::Zero)
+        self.state[self.at(0, j)..self.at(0, j) + self.m]
+            .iter()
+            .filter(|&&e| e != Entry::Zero)
             .count()
     }
 }

@@ -289,6 +289,10 @@ pub struct Predictor<'a> {
     nearby: &'a [(u32, u32)],
     /// The traced entries as bit sets.
     bits: TracedBits,
+    /// Per column j, the words of a row's bits that hold N(j) but j, with their masks:
+    /// `across[across_at[j]..across_at[j + 1]]`.
+    across: Vec<(u32, u64)>,
+    across_at: Vec<u32>,
 }
 
 impl<'a> Predictor<'a> {
@@ -299,11 +303,27 @@ impl<'a> Predictor<'a> {
         neighbours: &'a RowNeighbours,
         nearby: &'a [(u32, u32)],
     ) -> Self {
+        let (mut across, mut across_at) = (Vec::new(), vec![0u32]);
+        for (j, &(lo, hi)) in nearby.iter().enumerate() {
+            let (lo, hi) = (lo as usize, hi as usize);
+            for w in lo / 64..=hi / 64 {
+                let from = lo.max(w * 64) - w * 64;
+                let to = hi.min(w * 64 + 63) - w * 64;
+                let mut mk = (u64::MAX >> (63 - to)) & (u64::MAX << from);
+                if j / 64 == w {
+                    mk &= !(1 << (j % 64));
+                }
+                across.push((w as u32, mk));
+            }
+            across_at.push(across.len() as u32);
+        }
         Self {
             keys,
             neighbours,
             nearby,
             bits: TracedBits::new(matrix),
+            across,
+            across_at,
         }
     }
 
@@ -395,16 +415,11 @@ impl Predictor<'_> {
             }
         }
         // Across the row: the columns of N(j) but j, a word or two of row i's bits.
-        let (lo, hi) = (self.nearby[j].0 as usize, self.nearby[j].1 as usize);
         let row = i * b.row_words;
-        for w in lo / 64..=hi / 64 {
-            let from = lo.max(w * 64) - w * 64;
-            let to = hi.min(w * 64 + 63) - w * 64;
-            let mut mk = (u64::MAX >> (63 - to)) & (u64::MAX << from);
-            if j / 64 == w {
-                mk &= !(1 << (j % 64));
-            }
-            seen.add(b.row_sampled[row + w], b.row_visible[row + w], mk);
+        let (a, z) = (self.across_at[j] as usize, self.across_at[j + 1] as usize);
+        for &(w, mk) in &self.across[a..z] {
+            let w = row + w as usize;
+            seen.add(b.row_sampled[w], b.row_visible[w], mk);
         }
         match (seen.visible, seen.blocked) {
             (true, false) => Some(true),

@@ -97,9 +97,7 @@ pub fn sample(
     matrix.trace(&entries);
 
     let mut report = SamplingReport::default();
-    let mut open: Vec<usize> = (0..n)
-        .filter(|&j| !matrix.unknown_rows(j).is_empty())
-        .collect();
+    let mut open: Vec<usize> = (0..n).filter(|&j| matrix.has_unknown(j)).collect();
     let mut errors = vec![0.0f32; n];
     let mut estimate = vec![0.0f64; n];
     // Per column, over every round: mispredicted U and validated rows.
@@ -169,7 +167,7 @@ pub fn sample(
         matrix.trace(&more);
         open = still_open
             .into_iter()
-            .filter(|&j| !matrix.unknown_rows(j).is_empty())
+            .filter(|&j| matrix.has_unknown(j))
             .collect();
     }
     report.worst_error = errors.iter().copied().fold(0.0, f32::max);
