@@ -27,10 +27,10 @@ pub const NEIGHBOURS: usize = 24;
 pub struct RowNeighbours {
     lists: Vec<Vec<(u32, f32)>>,
     spacing: f32,
-    /// Each row's neighbours as a bit mask over the rows, stored from its first non-zero
-    /// word: `masks[mask_at[i]..mask_at[i + 1]]` are words `mask_first[i]..` of row i's mask.
-    /// Rows are in kd order, so a row's neighbours are mostly near it and its mask is a few
-    /// words.
+    /// For each row r, the rows that have r among their neighbours, as a bit mask over the
+    /// rows stored from its first non-zero word: `masks[mask_at[r]..mask_at[r + 1]]` are
+    /// words `mask_first[r]..` of the mask. Rows are in kd order, so these rows are mostly
+    /// near r and the mask is a few words.
     mask_first: Vec<u32>,
     mask_at: Vec<u32>,
     masks: Vec<u64>,
@@ -50,15 +50,20 @@ impl RowNeighbours {
             .copied()
             .unwrap_or(0.0)
             .max(1e-12);
+        let mut reverse: Vec<Vec<u32>> = vec![Vec::new(); lists.len()];
+        for (i, list) in lists.iter().enumerate() {
+            for &(r, _) in list {
+                reverse[r as usize].push(i as u32);
+            }
+        }
         let (mut mask_first, mut mask_at, mut masks) = (Vec::new(), vec![0u32], Vec::new());
-        for list in &lists {
-            let words = |r: &(u32, f32)| r.0 as usize / 64;
-            let first = list.iter().map(words).min().unwrap_or(0);
-            let last = list.iter().map(words).max().unwrap_or(0);
+        for rows in &reverse {
+            let first = rows.iter().map(|&i| i as usize / 64).min().unwrap_or(0);
+            let last = rows.iter().map(|&i| i as usize / 64).max().unwrap_or(0);
             let at = masks.len();
             masks.resize(at + last + 1 - first, 0u64);
-            for &(r, _) in list {
-                masks[at + r as usize / 64 - first] |= 1 << (r % 64);
+            for &i in rows {
+                masks[at + i as usize / 64 - first] |= 1 << (i % 64);
             }
             mask_first.push(first as u32);
             mask_at.push(masks.len() as u32);
@@ -72,10 +77,11 @@ impl RowNeighbours {
         }
     }
 
-    /// Row i's neighbour mask: its first word's index and the words.
-    fn mask(&self, i: usize) -> (usize, &[u64]) {
-        let (a, b) = (self.mask_at[i] as usize, self.mask_at[i + 1] as usize);
-        (self.mask_first[i] as usize, &self.masks[a..b])
+    /// The mask of the rows that have row r among their neighbours: its first word's index
+    /// and the words.
+    fn reverse_mask(&self, r: usize) -> (usize, &[u64]) {
+        let (a, b) = (self.mask_at[r] as usize, self.mask_at[r + 1] as usize);
+        (self.mask_first[r] as usize, &self.masks[a..b])
     }
 }
 
@@ -382,28 +388,68 @@ impl<'a> Predictor<'a> {
     }
 }
 
+/// What the traced entries of one column say to each row through its neighbours: bit i of
+/// `visible` (`blocked`) is set when one of row i's neighbours is traced visible (blocked) in
+/// the column.
+#[derive(Default)]
+pub struct ColumnSeen {
+    j: usize,
+    visible: Vec<u64>,
+    blocked: Vec<u64>,
+}
+
 impl Predictor<'_> {
+    /// Column j's [`ColumnSeen`], into `out`: each traced row of the column marks the rows
+    /// that have it as a neighbour, a few words each.
+    pub fn column(&self, j: usize, out: &mut ColumnSeen) {
+        let b = &self.bits;
+        let words = b.col_words;
+        out.j = j;
+        out.visible.clear();
+        out.visible.resize(words, 0);
+        out.blocked.clear();
+        out.blocked.resize(words, 0);
+        let (sampled, visible) = (
+            &b.col_sampled[j * words..(j + 1) * words],
+            &b.col_visible[j * words..(j + 1) * words],
+        );
+        for w in 0..words {
+            let mut left = sampled[w];
+            while left != 0 {
+                let bit = left.trailing_zeros();
+                left &= left - 1;
+                let r = w * 64 + bit as usize;
+                let to = if visible[w] >> bit & 1 == 1 {
+                    &mut out.visible
+                } else {
+                    &mut out.blocked
+                };
+                let (first, mask) = self.neighbours.reverse_mask(r);
+                for (k, &mk) in mask.iter().enumerate() {
+                    to[first + k] |= mk;
+                }
+            }
+        }
+    }
+
     /// Whether the traced neighbours of entry (i, j) — those [`Predictor::vote_of`] counts,
     /// in both directions — all agree: `Some(true)` all visible, `Some(false)` all blocked,
     /// `None` when they disagree or there are none. Exactly the entries whose vote is 1 or 0,
     /// found without weights and stopping at the first disagreement: the corrector needs no
-    /// more (an entry it does not trace has a vote of 0 or 1).
-    pub fn agree(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
-        let b = &self.bits;
-        let mut seen = Seen::default();
-        // Along the column: the row's neighbours, a few words of column j's bits.
-        let (first, mask) = self.neighbours.mask(i);
-        let col = j * b.col_words + first;
-        let mut any_near = false;
-        for (w, &mk) in mask.iter().enumerate() {
-            let (sampled, visible) = (b.col_sampled[col + w], b.col_visible[col + w]);
-            any_near |= sampled & mk != 0;
-            seen.add(sampled, visible, mk);
-        }
+    /// more (an entry it does not trace has a vote of 0 or 1). `column` is column j's
+    /// [`ColumnSeen`] ([`Predictor::column`]).
+    pub fn agree_in(&self, matrix: &Reduced, column: &ColumnSeen, i: usize) -> Option<bool> {
+        let (b, j) = (&self.bits, column.j);
+        // Along the column: the row's neighbours.
+        let (w, bit) = (i / 64, i % 64);
+        let mut seen = Seen {
+            visible: column.visible[w] >> bit & 1 == 1,
+            blocked: column.blocked[w] >> bit & 1 == 1,
+        };
         if seen.mixed() {
             return None;
         }
-        if !any_near {
+        if !seen.visible && !seen.blocked {
             // None near: the nearest traced rows in kd order, two on each side.
             for r in self.bits.nearest_traced(j, i) {
                 let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
@@ -469,9 +515,11 @@ pub fn correct(
 ) -> Vec<f32> {
     let (m, n) = (matrix.m, matrix.n);
     let mut unlike = vec![false; m];
+    let mut column = ColumnSeen::default();
     if boundary {
         let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
         for j in 0..n {
+            predictor.column(j, &mut column);
             for i in 0..m {
                 let k = matrix.at(i, j);
                 let seen = match matrix.state[k] {
@@ -480,7 +528,7 @@ pub fn correct(
                     _ => continue,
                 };
                 let u = matrix.u[k] as f64;
-                let guess = match predictor.agree(matrix, i, j) {
+                let guess = match predictor.agree_in(matrix, &column, i) {
                     Some(true) => Decision::Visible,
                     Some(false) => Decision::Blocked,
                     None => Decision::Trace,
@@ -498,6 +546,9 @@ pub fn correct(
     let mut votes = vec![f32::NAN; m * n];
     let mut trace = Vec::new();
     for j in 0..n {
+        if boundary {
+            predictor.column(j, &mut column);
+        }
         for (i, &unlike) in unlike.iter().enumerate() {
             let k = matrix.at(i, j);
             if matrix.state[k] != Entry::Unknown {
@@ -510,7 +561,7 @@ pub fn correct(
             // With the corrector only unanimous entries stay untraced, and their vote is 0 or 1.
             let v = match boundary {
                 true => predictor
-                    .agree(matrix, i, j)
+                    .agree_in(matrix, &column, i)
                     .map(|v| if v { 1.0 } else { 0.0 }),
                 false => predictor.vote_of(matrix, i, j),
             };
@@ -732,10 +783,12 @@ mod tests {
                     };
                 }
                 let p = Predictor::new(&matrix, &keys, &neighbours, &nearby);
+                let mut column = ColumnSeen::default();
                 for j in 0..n {
+                    p.column(j, &mut column);
                     for i in 0..m {
                         assert_eq!(
-                            p.agree(&matrix, i, j),
+                            p.agree_in(&matrix, &column, i),
                             p.agree_by_scan(&matrix, i, j),
                             "{m}x{n}, density {density}, entry ({i}, {j})"
                         );
