@@ -11,17 +11,19 @@ use crate::gather::GatherPoint;
 use crate::shading::{shadow_ray, unshadowed};
 use crate::vpl::Vpl;
 
-/// What is known of an entry's visibility.
+/// What is known of an entry's visibility: one byte, the traced states 0b10 and 0b11 (the
+/// prediction reads eight at a time).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
 pub enum Entry {
     /// `U_ij = 0`: nothing to know.
-    Zero,
+    Zero = 0,
     /// Not traced.
-    Unknown,
+    Unknown = 1,
     /// Traced: visible.
-    Visible,
+    Visible = 2,
     /// Traced: blocked.
-    Blocked,
+    Blocked = 3,
 }
 
 impl Entry {

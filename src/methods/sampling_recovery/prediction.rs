@@ -201,22 +201,47 @@ impl TracedBits {
             row_visible: vec![0; m * row_words],
         };
         for j in 0..n {
-            for i in 0..m {
-                let e = matrix.state[matrix.at(i, j)];
-                if !e.is_sampled() {
-                    continue;
-                }
-                let (c, r) = (j * col_words + i / 64, i * row_words + j / 64);
-                b.col_sampled[c] |= 1 << (i % 64);
-                b.row_sampled[r] |= 1 << (j % 64);
-                if e == Entry::Visible {
-                    b.col_visible[c] |= 1 << (i % 64);
-                    b.row_visible[r] |= 1 << (j % 64);
+            let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + m];
+            for (w, chunk) in column.chunks(64).enumerate() {
+                let (sampled, visible) = traced_bits(chunk);
+                b.col_sampled[j * col_words + w] = sampled;
+                b.col_visible[j * col_words + w] = visible;
+                // The row bits of the traced entries only.
+                let (jw, jb) = (j / 64, 1u64 << (j % 64));
+                let mut left = sampled;
+                while left != 0 {
+                    let i = w * 64 + left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    b.row_sampled[i * row_words + jw] |= jb;
+                    if visible >> (i % 64) & 1 == 1 {
+                        b.row_visible[i * row_words + jw] |= jb;
+                    }
                 }
             }
         }
         b
     }
+}
+
+/// Bit k of the first word: entry k is traced; of the second: it is traced visible (up to 64
+/// entries). Eight entries at a time: each byte's two bits (Visible 0b10, Blocked 0b11) are
+/// gathered into eight bits by one multiplication.
+fn traced_bits(entries: &[Entry]) -> (u64, u64) {
+    const LOW: u64 = 0x0101_0101_0101_0101;
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let (mut sampled, mut visible) = (0u64, 0u64);
+    for (c, eight) in entries.chunks(8).enumerate() {
+        let mut bytes = [0u8; 8];
+        for (b, &e) in bytes.iter_mut().zip(eight) {
+            *b = e as u8;
+        }
+        let x = u64::from_le_bytes(bytes);
+        let traced = (x >> 1) & LOW;
+        let lit = traced & !x;
+        sampled |= (traced.wrapping_mul(GATHER) >> 56) << (8 * c);
+        visible |= (lit.wrapping_mul(GATHER) >> 56) << (8 * c);
+    }
+    (sampled, visible)
 }
 
 impl TracedBits {
@@ -732,6 +757,31 @@ mod tests {
                     nearest_rows(&keys, k),
                     nearest_by_every_pair(&keys, k),
                     "{m} rows, k = {k}, grid {grid}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn traced_bits_are_the_entries_states() {
+        let mut rng = Rng::new(9, Domain::Method, 0);
+        let states = [Entry::Zero, Entry::Unknown, Entry::Visible, Entry::Blocked];
+        for len in [0, 1, 7, 8, 9, 63, 64] {
+            let entries: Vec<Entry> = (0..len).map(|_| states[rng.below(4) as usize]).collect();
+            let (sampled, visible) = traced_bits(&entries);
+            for (k, e) in entries.iter().enumerate() {
+                assert_eq!(sampled >> k & 1 == 1, e.is_sampled(), "{len}: {k} {e:?}");
+                assert_eq!(
+                    visible >> k & 1 == 1,
+                    *e == Entry::Visible,
+                    "{len}: {k} {e:?}"
+                );
+            }
+            if len < 64 {
+                assert_eq!(
+                    (sampled >> len, visible >> len),
+                    (0, 0),
+                    "{len}: past the end"
                 );
             }
         }
