@@ -201,6 +201,12 @@ impl<K: Ord + Copy> BoundedCut<K> {
         self.len() == 0
     }
 
+    /// The cut's running total (f64): the sum of its clusters' estimates as they were added
+    /// and split, which depends only on the order of the splits, not on the heap's layout.
+    pub fn total(&self) -> Vec3 {
+        self.total.as_vec3()
+    }
+
     /// The cut's estimate, summed afresh in the order of `order` (the running total only
     /// steers refinement), so that it does not depend on the heap's layout.
     pub fn sum_in_order<O: Ord>(&self, order: impl Fn(&K) -> O) -> Vec3 {

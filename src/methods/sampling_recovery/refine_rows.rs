@@ -235,7 +235,9 @@ pub fn refine_rows(
         }
         out.rays += rays as u64;
         matrix.rays[i] += rays;
-        *row_radiance = cut.sum_in_order(|&id| id);
+        // The running total, in f64: no sort of the row's few hundred clusters. Subtracted
+        // parents can leave a rounding residue below zero where everything is blocked.
+        *row_radiance = cut.total().max(Vec3::ZERO);
     }
     out
 }
