@@ -401,9 +401,13 @@ impl SamplingRecovery {
         let boundary_rays =
             matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_boundary;
 
-        // Only noisy slices are separated; they hold out traced entries to test it on.
-        let noise = recovery::Noise::of(&matrix, &sampling.column_error);
-        let noisy = p.separation && noise.is_noisy(p.min_noise);
+        // Only noisy slices are separated (their noise is measured only with the separation
+        // on); they hold out traced entries to test it on.
+        let noise = p
+            .separation
+            .then(|| recovery::Noise::of(&matrix, &sampling.column_error))
+            .filter(|noise| noise.is_noisy(p.min_noise));
+        let noisy = noise.is_some();
         let held = recovery::HeldOut::take(&mut matrix, noisy, &mut rng);
 
         // Step 5b: prediction of the rest (D, Q).
@@ -415,11 +419,12 @@ impl SamplingRecovery {
         lap(&mut times, 3);
 
         // Step 6: rank, keeping the energy that is not the predictions' expected noise.
-        let rank = if noisy {
-            let energy = noise.energy_to_keep(filled.d.norm_squared(), p.energy);
-            rank::estimate(&filled.d, energy, p.max_rank, &mut rng)
-        } else {
-            rank::RankEstimate::none(n)
+        let rank = match &noise {
+            Some(noise) => {
+                let energy = noise.energy_to_keep(filled.d.norm_squared(), p.energy);
+                rank::estimate(&filled.d, energy, p.max_rank, &mut rng)
+            }
+            None => rank::RankEstimate::none(n),
         };
         lap(&mut times, 4);
 

@@ -20,7 +20,7 @@
 //! evaluated only when its loose key is the largest ([`BoundedCut::refine_lazy`]), so that the
 //! splits are those of the exact bounds.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use crate::color::luminance;
 
@@ -140,6 +140,7 @@ pub fn refine_rows(
     by_id.sort_unstable();
     let mut exact = vec![false; matrix.n];
     let mut guessed: Vec<u32> = Vec::new();
+    let (mut values, mut keys): (Vec<Vec3>, Vec<f32>) = (Vec::new(), Vec::new());
     let mut check: Vec<(u32, u32)> = Vec::new();
     // The block's entries row by row (the matrix is stored column by column, and a row's
     // walk across its columns missed the cache on every entry): state, U, RGB U, visibility.
@@ -185,6 +186,30 @@ pub fn refine_rows(
         if largest <= epsilon * total || largest <= 0.0 {
             continue;
         }
+        // The row's estimates, and the threshold as the cut will sum it (in column order).
+        values.clear();
+        values.extend((0..n).map(|j| {
+            let b = row + j;
+            (block.rgb[b].as_dvec3() * block.vis[b]).as_vec3()
+        }));
+        let sum: DVec3 = values.iter().map(|v| v.as_dvec3()).sum();
+        let bar = epsilon * luminance(sum.as_vec3());
+        // The nodes whose loose bound is above it get their exact bound now: where none is
+        // above it either, the refinement would only tighten them and stop, so no heap.
+        keys.clear();
+        keys.extend_from_slice(bounds);
+        exact.fill(false);
+        let mut split_any = false;
+        for (j, key) in keys.iter_mut().enumerate() {
+            if *key > bar {
+                *key = point.bound(nodes[j]);
+                exact[j] = true;
+                split_any |= *key > bar && *key > 0.0;
+            }
+        }
+        if !split_any {
+            continue;
+        }
         cut.clear();
         guessed.clear();
         for (j, &id) in nodes.iter().enumerate() {
@@ -193,22 +218,21 @@ pub fn refine_rows(
                 guessed.push(id);
             }
             let entry = Ranked {
-                key: bounds[j],
+                key: keys[j],
                 id,
                 item: Estimate {
-                    value: (block.rgb[b].as_dvec3() * block.vis[b]).as_vec3(),
+                    value: values[j],
                     visible: block.state[b] == Entry::Visible,
                 },
             };
             // Most of a row's nodes are fine at its radiance: no heap for them.
-            if entry.key > epsilon * total {
+            if entry.key > bar {
                 cut.push(entry);
             } else {
                 cut.hold(entry);
             }
         }
         guessed.sort_unstable();
-        exact.fill(false);
         let mut rays = 0u32;
         let mut splits = 0usize;
         cut.refine_lazy(
