@@ -530,14 +530,14 @@ pub fn decide(vote: Option<f32>, boundary: bool) -> Decision {
 /// Step 5, the corrector (unless `boundary` is off): first the rows unlike their neighbours —
 /// those whose traced entries, each decided from the others (leave-one-out), are mispredicted
 /// by more than `row_threshold` of their U — have every untraced entry traced; then every
-/// untraced entry whose neighbours disagree is traced. Returns each remaining entry's vote (NaN
-/// on entries traced or zero).
+/// untraced entry whose neighbours disagree is traced. Returns what each remaining entry's vote
+/// decided.
 pub fn correct(
     matrix: &mut Reduced,
     predictor: &Predictor,
     boundary: bool,
     row_threshold: f64,
-) -> Vec<f32> {
+) -> Votes {
     let (m, n) = (matrix.m, matrix.n);
     let mut unlike = vec![false; m];
     let mut column = ColumnSeen::default();
@@ -568,7 +568,10 @@ pub fn correct(
             unlike[i] = bad[i] > row_threshold * all[i];
         }
     }
-    let mut votes = vec![f32::NAN; m * n];
+    let mut votes = Votes {
+        decided: vec![0; (m * n).div_ceil(64)],
+        visible: vec![0; (m * n).div_ceil(64)],
+    };
     let mut trace = Vec::new();
     for j in 0..n {
         if boundary {
@@ -593,12 +596,30 @@ pub fn correct(
             if decide(v, boundary) == Decision::Trace {
                 trace.push((i as u32, j as u32));
             } else {
-                votes[k] = v.unwrap_or(1.0);
+                votes.decided[k / 64] |= 1 << (k % 64);
+                if v.unwrap_or(1.0) >= 0.5 {
+                    votes.visible[k / 64] |= 1 << (k % 64);
+                }
             }
         }
     }
     matrix.trace(&trace);
     votes
+}
+
+/// What the corrector's votes decided, as bit sets over the entries (bit k of entry k): which
+/// untraced entries were decided, and which of those are predicted visible (vote ≥ ½).
+pub struct Votes {
+    decided: Vec<u64>,
+    visible: Vec<u64>,
+}
+
+impl Votes {
+    /// The prediction of entry `k`: `Some(visible)` where a vote decided it.
+    fn of(&self, k: usize) -> Option<bool> {
+        let bit = |words: &[u64]| words[k / 64] >> (k % 64) & 1 == 1;
+        bit(&self.decided).then(|| bit(&self.visible))
+    }
 }
 
 /// Step 5's output, the matrices the separation works on.
@@ -615,9 +636,9 @@ pub struct Filled {
 
 /// Fill D, and with `separation` Q and the traced entries (the separation's inputs; two
 /// more m × n arrays that nothing else reads): every untraced entry predicted from its vote
-/// in `votes` (from [`correct`]), or by `predictor` where that is NaN (entries held out after
-/// the votes).
-pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32], separation: bool) -> Filled {
+/// in `votes` (from [`correct`]), or by `predictor` where none decided it (entries held out
+/// after the votes).
+pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &Votes, separation: bool) -> Filled {
     let (m, n) = (matrix.m, matrix.n);
     let mut d = DMatrix::<f64>::zeros(m, n);
     let (qm, qn) = if separation { (m, n) } else { (0, 0) };
@@ -639,11 +660,9 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &[f32], separation: 
                 Entry::Blocked if separation => traced[k] = true,
                 Entry::Blocked => {}
                 Entry::Unknown => {
-                    let v = match votes[k] {
-                        v if v.is_nan() => predictor.vote(matrix, i, j),
-                        v => v,
-                    };
-                    let visible = v >= 0.5;
+                    let visible = votes
+                        .of(k)
+                        .unwrap_or_else(|| predictor.vote(matrix, i, j) >= 0.5);
                     d[k] = if visible { u } else { 0.0 };
                     if separation && u > 1e-6 * u_max {
                         q[k] = if visible { 1.0 / u } else { -1.0 / u };
