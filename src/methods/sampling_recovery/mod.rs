@@ -412,8 +412,16 @@ impl SamplingRecovery {
 
         // Step 5b: prediction of the rest (D, Q).
         let filled = {
-            let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
-            prediction::fill(&matrix, &predictor, &votes, noisy)
+            // Only entries held out after the votes need a predictor over what is left.
+            let predictor = std::cell::OnceCell::new();
+            let vote = |i: usize, j: usize| {
+                predictor
+                    .get_or_init(|| {
+                        prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby)
+                    })
+                    .vote(&matrix, i, j)
+            };
+            prediction::fill(&matrix, vote, &votes, noisy)
         };
         held.restore(&mut matrix);
         lap(&mut times, 3);

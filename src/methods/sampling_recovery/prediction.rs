@@ -636,9 +636,14 @@ pub struct Filled {
 
 /// Fill D, and with `separation` Q and the traced entries (the separation's inputs; two
 /// more m × n arrays that nothing else reads): every untraced entry predicted from its vote
-/// in `votes` (from [`correct`]), or by `predictor` where none decided it (entries held out
-/// after the votes).
-pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &Votes, separation: bool) -> Filled {
+/// in `votes` (from [`correct`]), or by `vote` (i, j) ≥ ½ where none decided it (entries held
+/// out after the votes).
+pub fn fill(
+    matrix: &Reduced,
+    vote: impl Fn(usize, usize) -> f32,
+    votes: &Votes,
+    separation: bool,
+) -> Filled {
     let (m, n) = (matrix.m, matrix.n);
     let mut d = DMatrix::<f64>::zeros(m, n);
     let (qm, qn) = if separation { (m, n) } else { (0, 0) };
@@ -660,9 +665,7 @@ pub fn fill(matrix: &Reduced, predictor: &Predictor, votes: &Votes, separation: 
                 Entry::Blocked if separation => traced[k] = true,
                 Entry::Blocked => {}
                 Entry::Unknown => {
-                    let visible = votes
-                        .of(k)
-                        .unwrap_or_else(|| predictor.vote(matrix, i, j) >= 0.5);
+                    let visible = votes.of(k).unwrap_or_else(|| vote(i, j) >= 0.5);
                     d[k] = if visible { u } else { 0.0 };
                     if separation && u > 1e-6 * u_max {
                         q[k] = if visible { 1.0 / u } else { -1.0 / u };
