@@ -38,6 +38,10 @@ use crate::shading::brdf_peak;
 /// Rows per block of the loose bounds.
 pub const BLOCK: usize = 16;
 
+/// Rows per copy of the matrix's entries into row order ([`Block`]): longer runs of each
+/// column than the bounds' blocks, for the memory's prefetching.
+const COPY: usize = 64;
+
 /// Margin of a loose bound over the exact ones it bounds, for the rounding of their different
 /// formulas.
 const LOOSE_MARGIN: f32 = 1.0 + 1e-4;
@@ -72,7 +76,7 @@ fn block_bounds(ctx: &Context, tree: &LightTree, nodes: &[u32], matrix: &Reduced
     out
 }
 
-/// The entries of up to [`BLOCK`] rows of a matrix, row by row.
+/// The entries of up to [`COPY`] rows of a matrix, row by row.
 #[derive(Default)]
 struct Block {
     state: Vec<Entry>,
@@ -82,9 +86,9 @@ struct Block {
 }
 
 impl Block {
-    /// The rows from `first` (at most [`BLOCK`] of them).
+    /// The rows from `first` (at most [`COPY`] of them).
     fn fill(&mut self, matrix: &Reduced, d: &[f64], recovery: Option<&Separated>, first: usize) {
-        let (n, rows) = (matrix.n, BLOCK.min(matrix.m - first));
+        let (n, rows) = (matrix.n, COPY.min(matrix.m - first));
         self.state.resize(rows * n, Entry::Zero);
         self.u.resize(rows * n, 0.0);
         self.rgb.resize(rows * n, Vec3::ZERO);
@@ -147,10 +151,10 @@ pub fn refine_rows(
     let n = matrix.n;
     let mut block = Block::default();
     for (i, row_radiance) in radiance.iter_mut().enumerate() {
-        if i % BLOCK == 0 {
+        if i % COPY == 0 {
             block.fill(matrix, d, recovery, i);
         }
-        let row = (i % BLOCK) * n;
+        let row = (i % COPY) * n;
         let gp = matrix.points[i];
         let point = CutPoint::new(ctx, tree, &gp);
         // Loose bounds first: most rows need no split, and no heap.
