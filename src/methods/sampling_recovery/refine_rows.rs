@@ -15,10 +15,12 @@
 //! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
 //! node's bound over the block's box of points, cone of normals and BRDF peak
 //! ([`GatherCluster`], Multidimensional Lightcuts' bound), a 16th of the evaluations. A row
-//! whose largest loose bound is within ε_row of its total is left as the matrix shaded it;
-//! otherwise its cut starts from the loose keys and a node's own bound at the row is
-//! evaluated only when its loose key is the largest ([`BoundedCut::refine_lazy`]), so that the
-//! splits are those of the exact bounds.
+//! whose largest loose bound is within ε_row of its total is left as the matrix shaded it.
+//! Otherwise the nodes whose loose bound is above ε_row × the total get their own bound at
+//! the row, and a row none of whose own bounds is above it is left too. The others start their
+//! cut from these keys, the nodes with keys below the threshold held out of the heap
+//! ([`BoundedCut::hold`]), and a loose key left is tightened only when it is the largest
+//! ([`BoundedCut::refine_lazy`]), so that the splits are those of the exact bounds.
 
 use glam::{DVec3, Vec3};
 
