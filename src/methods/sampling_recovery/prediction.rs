@@ -88,10 +88,12 @@ impl RowNeighbours {
 /// Each row's `k` nearest other rows, nearest first, with distances; ties go to the smaller
 /// index, so the lists are those of comparing every pair.
 ///
-/// A sweep: the rows sorted on the axis of the largest spread, each row's candidates are
-/// taken in order of their distance along that axis, alternating sides, until that distance
-/// alone exceeds the k-th nearest found (a squared sum of non-negative terms is at least each
-/// term, in floating point too, so nothing nearer is left).
+/// A grid over the two axes of the largest spread, about four rows per cell: each row's
+/// candidates are taken ring by ring of cells around its own, until the distance from the
+/// row to the rings not yet visited, on those two axes alone, exceeds the k-th nearest found
+/// (a squared sum of non-negative terms is at least each term, in floating point too; the
+/// distance to a ring is taken short by a margin far above the rounding of the cell
+/// assignment, so nothing nearer is left).
 fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
     use std::collections::BinaryHeap;
     /// A candidate, ordered by distance, then index.
@@ -108,69 +110,134 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
             self.0.total_cmp(&o.0).then(self.1.cmp(&o.1))
         }
     }
-    let spread = |d: usize| {
-        let (lo, hi) = keys
-            .iter()
+    let m = keys.len();
+    let range = |d: usize| {
+        keys.iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), key| {
                 let x = coord(key, d);
                 (lo.min(x), hi.max(x))
-            });
-        hi - lo
+            })
     };
-    let axis = (0..6)
-        .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
-        .unwrap_or(0);
-    let along: Vec<f32> = keys.iter().map(|key| coord(key, axis)).collect();
-    let mut order: Vec<u32> = (0..keys.len() as u32).collect();
-    order.sort_unstable_by(|&a, &b| {
-        along[a as usize]
-            .total_cmp(&along[b as usize])
-            .then(a.cmp(&b))
-    });
-    let k = k.min(keys.len().saturating_sub(1));
+    let ranges: Vec<(f32, f32)> = (0..6).map(range).collect();
+    let spread = |d: usize| (ranges[d].1 - ranges[d].0).max(0.0);
+    let mut axes: Vec<usize> = (0..6).collect();
+    axes.sort_by(|&a, &b| spread(b).total_cmp(&spread(a)).then(a.cmp(&b)));
+    let (a0, a1) = (axes[0], axes[1]);
+    let (s0, s1) = (spread(a0), spread(a1));
+    // About four rows per cell, the cells about square.
+    let cells = (m / 4).max(1) as f64;
+    let g0 = if s1 > 0.0 {
+        (cells * s0 as f64 / s1 as f64).sqrt().ceil()
+    } else if s0 > 0.0 {
+        cells
+    } else {
+        1.0 // every row at one point of the grid's axes: one cell
+    }
+    .clamp(1.0, m.max(1) as f64) as usize;
+    let g1 = if s1 > 0.0 {
+        (cells / g0 as f64).ceil().clamp(1.0, m.max(1) as f64) as usize
+    } else {
+        1
+    };
+    let (c0, c1) = (s0 / g0 as f32, s1 / g1 as f32);
+    let (lo0, lo1) = (ranges[a0].0, ranges[a1].0);
+    let margin = 1e-5 * (s0 + s1) + f32::MIN_POSITIVE;
+    let cell_of = |v: f32, lo: f32, c: f32, g: usize| -> usize {
+        if c > 0.0 {
+            (((v - lo) / c) as usize).min(g - 1)
+        } else {
+            0
+        }
+    };
+    let cell = |key: &RowKey| {
+        (
+            cell_of(coord(key, a0), lo0, c0, g0),
+            cell_of(coord(key, a1), lo1, c1, g1),
+        )
+    };
+    // Rows by cell.
+    let mut start = vec![0u32; g0 * g1 + 1];
+    let home: Vec<(usize, usize)> = keys.iter().map(cell).collect();
+    for &(x, y) in &home {
+        start[y * g0 + x + 1] += 1;
+    }
+    for c in 0..g0 * g1 {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut rows = vec![0u32; m];
+    for (i, &(x, y)) in home.iter().enumerate() {
+        let c = y * g0 + x;
+        rows[fill[c] as usize] = i as u32;
+        fill[c] += 1;
+    }
+    let k = k.min(m.saturating_sub(1));
     let mut heap: BinaryHeap<Near> = BinaryHeap::with_capacity(k + 1);
-    let mut lists = vec![Vec::new(); keys.len()];
-    for (t, &i) in order.iter().enumerate() {
-        let (key, x) = (&keys[i as usize], along[i as usize]);
+    let mut lists = vec![Vec::new(); m];
+    for (i, key) in keys.iter().enumerate() {
         heap.clear();
-        let gap = |r: u32| {
-            let d = x - along[r as usize];
-            d * d
-        };
-        let (mut left, mut right) = (t, t + 1);
-        loop {
-            let l = (left > 0).then(|| order[left - 1]);
-            let r = order.get(right).copied();
-            let next = match (l, r) {
-                (Some(a), Some(b)) if gap(a) <= gap(b) => {
-                    left -= 1;
-                    a
+        let (cx, cy) = (home[i].0 as isize, home[i].1 as isize);
+        let (x, y) = (coord(key, a0), coord(key, a1));
+        for r in 0isize.. {
+            if r > 0 {
+                // The least distance, on the grid's axes, from the row to any cell outside
+                // the rings visited; none where they cover the grid.
+                let mut gap = f32::INFINITY;
+                if cx - r + 1 > 0 {
+                    gap = gap.min(x - (lo0 + (cx - r + 1) as f32 * c0));
                 }
-                (_, Some(b)) => {
-                    right += 1;
-                    b
+                if cx + r < g0 as isize {
+                    gap = gap.min(lo0 + (cx + r) as f32 * c0 - x);
                 }
-                (Some(a), None) => {
-                    left -= 1;
-                    a
+                if cy - r + 1 > 0 {
+                    gap = gap.min(y - (lo1 + (cy - r + 1) as f32 * c1));
                 }
-                (None, None) => break,
-            };
-            if heap.len() == k && heap.peek().is_some_and(|w| gap(next) > w.0) {
-                break;
+                if cy + r < g1 as isize {
+                    gap = gap.min(lo1 + (cy + r) as f32 * c1 - y);
+                }
+                if gap == f32::INFINITY {
+                    break;
+                }
+                let gap = (gap - margin).max(0.0);
+                if heap.len() == k && heap.peek().is_some_and(|w| gap * gap > w.0) {
+                    break;
+                }
             }
-            let c = Near(key.distance2(&keys[next as usize]), next);
-            if heap.len() < k {
-                heap.push(c);
-            } else if heap.peek().is_some_and(|w| c < *w) {
-                heap.pop();
-                heap.push(c);
+            let mut visit = |gx: isize, gy: isize| {
+                let c = gy as usize * g0 + gx as usize;
+                for &o in &rows[start[c] as usize..start[c + 1] as usize] {
+                    if o as usize == i {
+                        continue;
+                    }
+                    let near = Near(key.distance2(&keys[o as usize]), o);
+                    if heap.len() < k {
+                        heap.push(near);
+                    } else if heap.peek().is_some_and(|w| near < *w) {
+                        heap.pop();
+                        heap.push(near);
+                    }
+                }
+            };
+            for gy in (cy - r).max(0)..=(cy + r).min(g1 as isize - 1) {
+                // The ring's cells on this line: all of it on its first and last line, else
+                // its two ends.
+                if gy == cy - r || gy == cy + r {
+                    for gx in (cx - r).max(0)..=(cx + r).min(g0 as isize - 1) {
+                        visit(gx, gy);
+                    }
+                } else {
+                    for gx in [cx - r, cx + r] {
+                        if (0..g0 as isize).contains(&gx) {
+                            visit(gx, gy);
+                        }
+                    }
+                }
             }
         }
         let mut list: Vec<(u32, f32)> = heap.drain().map(|Near(d, r)| (r, d)).collect();
         list.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         list.iter_mut().for_each(|e| e.1 = e.1.sqrt());
-        lists[i as usize] = list;
+        lists[i] = list;
     }
     lists
 }
@@ -732,7 +799,7 @@ mod tests {
         }
     }
 
-    /// Every pair compared: the lists the sweep must reproduce.
+    /// Every pair compared: the lists the grid search must reproduce.
     fn nearest_by_every_pair(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
         (0..keys.len())
             .map(|i| {
@@ -749,8 +816,35 @@ mod tests {
     }
 
     #[test]
-    fn the_sweep_finds_the_nearest_rows_of_every_pair() {
+    fn the_grid_finds_the_nearest_rows_of_every_pair() {
         let mut rng = Rng::new(5, Domain::Method, 0);
+        // All rows at one point, and two clusters far apart (the rings cross empty cells).
+        let same = vec![
+            RowKey {
+                p: Vec3::ONE,
+                sn: Vec3::ZERO
+            };
+            40
+        ];
+        let apart: Vec<RowKey> = (0..60)
+            .map(|i| RowKey {
+                p: Vec3::new(
+                    if i < 10 { 0.0 } else { 100.0 } + 0.01 * (i % 7) as f32,
+                    0.0,
+                    0.0,
+                ),
+                sn: Vec3::new(0.0, 0.01 * (i % 3) as f32, 0.0),
+            })
+            .collect();
+        for keys in [same, apart] {
+            for k in [1, 5, NEIGHBOURS] {
+                assert_eq!(
+                    nearest_rows(&keys, k),
+                    nearest_by_every_pair(&keys, k),
+                    "k = {k}"
+                );
+            }
+        }
         for (m, grid) in [
             (1, false),
             (2, false),
