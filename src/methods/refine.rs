@@ -52,6 +52,9 @@ pub trait Refinement {
     fn is_stale(&self, _entry: &Ranked<Self::Id, Self::Item>) -> bool {
         false
     }
+    /// Before each look at the largest entry: move into the heap what kept out of it could
+    /// now be the largest (see [`BoundedCut::hold`]).
+    fn admit(&mut self, _heap: &mut BinaryHeap<Ranked<Self::Id, Self::Item>>) {}
     /// Whether the largest entry is fine enough to stop.
     fn is_fine(&self, largest: &Ranked<Self::Id, Self::Item>) -> bool;
     /// Replace `entry` by what it splits into, pushing the new entries.
@@ -66,6 +69,7 @@ pub trait Refinement {
 /// that entry is fine or nothing is left to split.
 pub fn refine<R: Refinement>(r: &mut R, heap: &mut BinaryHeap<Ranked<R::Id, R::Item>>, max: usize) {
     while r.size(heap.len()) < max {
+        r.admit(heap);
         let Some(top) = heap.peek() else { break };
         if r.is_stale(top) {
             heap.pop();
@@ -139,11 +143,6 @@ impl<K: Ord + Copy> BoundedCut<K> {
         self.held.push(e);
     }
 
-    /// ε × the running total's luminance: the bound a cluster may keep.
-    fn threshold(&self) -> f32 {
-        self.epsilon * luminance(self.total.as_vec3())
-    }
-
     /// Refine until every bound is within ε of the estimate or the cut holds `max` clusters;
     /// `split` evaluates a cluster's two children.
     pub fn refine(
@@ -162,33 +161,18 @@ impl<K: Ord + Copy> BoundedCut<K> {
     pub fn refine_lazy(
         &mut self,
         max: usize,
-        mut tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
-        mut split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+        tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
+        split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
     ) {
-        while self.len() < max {
-            let threshold = self.threshold();
-            // A held cluster could be the largest one that is not fine: they all join.
-            if self.held_max > threshold
-                && self.heap.peek().is_none_or(|top| self.held_max >= top.key)
-            {
-                self.heap.extend(self.held.drain(..));
-                self.held_max = f32::NEG_INFINITY;
-            }
-            let Some(top) = self.heap.peek() else { break };
-            if top.key <= threshold || top.key <= 0.0 {
-                break;
-            }
-            let top = self.heap.pop().expect("peeked");
-            if let Some(key) = tighten(&top) {
-                self.heap.push(Ranked { key, ..top });
-                continue;
-            }
-            self.total -= top.item.value.as_dvec3();
-            for child in split(&top) {
-                self.total += child.item.value.as_dvec3();
-                self.heap.push(child);
-            }
-        }
+        let mut by_bound = ByBound {
+            total: &mut self.total,
+            held: &mut self.held,
+            held_max: &mut self.held_max,
+            epsilon: self.epsilon,
+            tighten,
+            split,
+        };
+        refine(&mut by_bound, &mut self.heap, max);
     }
 
     /// Clusters in the cut.
@@ -214,6 +198,63 @@ impl<K: Ord + Copy> BoundedCut<K> {
         entries.sort_unstable_by_key(|e| order(&e.id));
         let sum: DVec3 = entries.iter().map(|e| e.item.value.as_dvec3()).sum();
         sum.as_vec3()
+    }
+}
+
+/// [`BoundedCut`]'s refinement: by error bound against ε × the running total, its held
+/// clusters admitted when one could be the largest above it, loose keys tightened on top.
+struct ByBound<'a, K, G, F> {
+    total: &'a mut DVec3,
+    held: &'a mut Vec<Ranked<K, Estimate>>,
+    held_max: &'a mut f32,
+    epsilon: f32,
+    tighten: G,
+    split: F,
+}
+
+impl<K, G, F> ByBound<'_, K, G, F> {
+    /// ε × the running total's luminance: the bound a cluster may keep.
+    fn threshold(&self) -> f32 {
+        self.epsilon * luminance(self.total.as_vec3())
+    }
+}
+
+impl<K: Ord + Copy, G, F> Refinement for ByBound<'_, K, G, F>
+where
+    G: FnMut(&Ranked<K, Estimate>) -> Option<f32>,
+    F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+{
+    type Id = K;
+    type Item = Estimate;
+
+    fn size(&self, heap_len: usize) -> usize {
+        heap_len + self.held.len()
+    }
+
+    fn admit(&mut self, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
+        // A held cluster could be the largest one that is not fine: they all join.
+        if *self.held_max > self.threshold()
+            && heap.peek().is_none_or(|top| *self.held_max >= top.key)
+        {
+            heap.extend(self.held.drain(..));
+            *self.held_max = f32::NEG_INFINITY;
+        }
+    }
+
+    fn is_fine(&self, largest: &Ranked<K, Estimate>) -> bool {
+        largest.key <= self.threshold() || largest.key <= 0.0
+    }
+
+    fn split(&mut self, e: Ranked<K, Estimate>, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
+        if let Some(key) = (self.tighten)(&e) {
+            heap.push(Ranked { key, ..e });
+            return;
+        }
+        *self.total -= e.item.value.as_dvec3();
+        for child in (self.split)(&e) {
+            *self.total += child.item.value.as_dvec3();
+            heap.push(child);
+        }
     }
 }
 

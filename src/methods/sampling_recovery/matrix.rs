@@ -145,9 +145,14 @@ impl<'a> Reduced<'a> {
         }
     }
 
+    /// The states of column `j`'s entries, row by row.
+    pub fn column_states(&self, j: usize) -> &[Entry] {
+        &self.state[j * self.m..(j + 1) * self.m]
+    }
+
     /// Entries of column `j` that are still unknown.
     pub fn unknown_rows(&self, j: usize) -> Vec<u32> {
-        let column = &self.state[self.at(0, j)..self.at(0, j) + self.m];
+        let column = self.column_states(j);
         (0..self.m as u32)
             .filter(|&i| column[i as usize] == Entry::Unknown)
             .collect()
@@ -155,12 +160,12 @@ impl<'a> Reduced<'a> {
 
     /// Whether column `j` has an entry still unknown.
     pub fn has_unknown(&self, j: usize) -> bool {
-        self.state[self.at(0, j)..self.at(0, j) + self.m].contains(&Entry::Unknown)
+        self.column_states(j).contains(&Entry::Unknown)
     }
 
     /// Number of non-zero entries of column `j`.
     pub fn nonzero(&self, j: usize) -> usize {
-        self.state[self.at(0, j)..self.at(0, j) + self.m]
+        self.column_states(j)
             .iter()
             .filter(|&&e| e != Entry::Zero)
             .count()

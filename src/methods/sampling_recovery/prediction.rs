@@ -234,10 +234,9 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                 }
             }
         }
-        let mut list: Vec<(u32, f32)> = heap.drain().map(|Near(d, r)| (r, d)).collect();
-        list.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        list.iter_mut().for_each(|e| e.1 = e.1.sqrt());
-        lists[i] = list;
+        let mut near: Vec<Near> = heap.drain().collect();
+        near.sort_unstable();
+        lists[i] = near.into_iter().map(|Near(d, r)| (r, d.sqrt())).collect();
     }
     lists
 }
@@ -268,7 +267,7 @@ impl TracedBits {
             row_visible: vec![0; m * row_words],
         };
         for j in 0..n {
-            let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + m];
+            let column = matrix.column_states(j);
             for (w, chunk) in column.chunks(64).enumerate() {
                 let (sampled, visible) = traced_bits(chunk);
                 b.col_sampled[j * col_words + w] = sampled;
@@ -769,7 +768,7 @@ mod tests {
                     }
                 }
             };
-            let column = &matrix.state[matrix.at(0, j)..matrix.at(0, j) + matrix.m];
+            let column = matrix.column_states(j);
             let mut any_near = false;
             for &(r, _) in &self.neighbours.lists[i] {
                 let e = column[r as usize];
