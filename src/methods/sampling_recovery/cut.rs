@@ -96,13 +96,19 @@ struct List {
 /// F_k over the probe rows (RGB, unit intensity), cached per node.
 struct Borrowed<'a> {
     inputs: &'a CutInputs<'a>,
-    cache: HashMap<u32, Box<[Vec3]>>,
+    cache: HashMap<u32, Probed>,
+}
+
+/// F_k at every probe, and its per-channel largest value over them.
+struct Probed {
+    at: Box<[Vec3]>,
+    peak: Vec3,
 }
 
 impl Borrowed<'_> {
     /// F_k at every probe: the largest material × geometry term (RGB, per channel) of the
     /// representatives of `node` and of its descendants `sub_depth` levels down.
-    fn get(&mut self, node: u32) -> &[Vec3] {
+    fn get(&mut self, node: u32) -> &Probed {
         let inputs = self.inputs;
         self.cache.entry(node).or_insert_with(|| {
             let tree = inputs.tree;
@@ -120,7 +126,7 @@ impl Borrowed<'_> {
             }
             reps.sort_unstable();
             reps.dedup();
-            inputs
+            let at: Box<[Vec3]> = inputs
                 .probes
                 .iter()
                 .map(|p| {
@@ -133,7 +139,9 @@ impl Borrowed<'_> {
                         acc.max(unshadowed(p, m, &rep, inputs.d_min2))
                     })
                 })
-                .collect()
+                .collect();
+            let peak = at.iter().fold(Vec3::ZERO, |a, &f| a.max(f));
+            Probed { at, peak }
         })
     }
 }
@@ -164,8 +172,14 @@ impl List {
         let mut g = 0.0f32;
         let lum = |n: u32| inputs.tree.node(n).lum();
         for k in self.nearby(&lum, slot, inputs.max_walk) {
-            for f in borrowed.get(self.node[k as usize]) {
-                g = g.max(luminance(intensity * *f));
+            let f = borrowed.get(self.node[k as usize]);
+            // Luminance is monotone in each channel (also as rounded): a node whose peak
+            // cannot raise the maximum has no probe that can.
+            if luminance(intensity * f.peak) <= g {
+                continue;
+            }
+            for &f in &f.at {
+                g = g.max(luminance(intensity * f));
             }
         }
         g

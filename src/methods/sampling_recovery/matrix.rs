@@ -152,10 +152,29 @@ impl<'a> Reduced<'a> {
 
     /// Entries of column `j` that are still unknown.
     pub fn unknown_rows(&self, j: usize) -> Vec<u32> {
-        let column = self.column_states(j);
-        (0..self.m as u32)
-            .filter(|&i| column[i as usize] == Entry::Unknown)
-            .collect()
+        let mut rows = Vec::new();
+        self.unknown_rows_into(j, &mut rows);
+        rows
+    }
+
+    /// [`Reduced::unknown_rows`] into `rows` (cleared first).
+    pub fn unknown_rows_into(&self, j: usize, rows: &mut Vec<u32>) {
+        rows.clear();
+        rows.extend(
+            self.column_states(j)
+                .iter()
+                .enumerate()
+                .filter(|&(_, &e)| e == Entry::Unknown)
+                .map(|(i, _)| i as u32),
+        );
+    }
+
+    /// How many entries of column `j` are still unknown.
+    pub fn unknown_count(&self, j: usize) -> usize {
+        self.column_states(j)
+            .iter()
+            .filter(|&&e| e == Entry::Unknown)
+            .count()
     }
 
     /// Whether column `j` has an entry still unknown.

@@ -14,7 +14,9 @@
 //!
 //! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
 //! node's bound over the block's box of points, cone of normals and BRDF peak
-//! ([`GatherCluster`], Multidimensional Lightcuts' bound), a 16th of the evaluations. A row
+//! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks
+//! of 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
+//! VPLs, defaults; blocks of 8, 10.8 M). A row
 //! whose largest loose bound is within ε_row of its total is left as the matrix shaded it.
 //! Otherwise the nodes whose loose bound is above ε_row × the total get their own bound at
 //! the row, and a row none of whose own bounds is above it is left too. The others start their
@@ -38,7 +40,7 @@ use crate::methods::refine::{BoundedCut, Estimate, Ranked};
 use crate::shading::brdf_peak;
 
 /// Rows per block of the loose bounds.
-pub const BLOCK: usize = 16;
+pub const BLOCK: usize = 8;
 
 /// Rows per copy of the matrix's entries into row order ([`Block`]): longer runs of each
 /// column than the bounds' blocks, for the memory's prefetching.

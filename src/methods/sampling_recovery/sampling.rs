@@ -102,6 +102,7 @@ pub fn sample(
     let mut estimate = vec![0.0f64; n];
     // Per column, over every round: mispredicted U and validated rows.
     let mut pooled = vec![(0.0f64, 0u32); n];
+    let mut rows = Vec::new();
     while !open.is_empty() && (report.rounds as usize) < params.max_rounds {
         report.rounds += 1;
         // Decide a fresh batch per open column from what is traced, then trace it.
@@ -109,10 +110,10 @@ pub fn sample(
         let mut batch = Vec::new();
         let mut guesses = Vec::new();
         for &j in &open {
-            let mut rows = matrix.unknown_rows(j);
+            matrix.unknown_rows_into(j, &mut rows);
             rng.shuffle(&mut rows);
             rows.truncate(params.validation_batch);
-            for i in rows {
+            for &i in &rows {
                 let vote = predictor.vote_of(matrix, i as usize, j);
                 guesses.push(decide(vote, params.boundary_tracing));
                 batch.push((i, j as u32));
@@ -141,26 +142,27 @@ pub fn sample(
         let mut still_open = Vec::new();
         for &j in &open {
             let (bad, all, rows_in_batch) = wrong[j];
-            let rows = matrix.unknown_rows(j);
+            let unknown = matrix.unknown_count(j);
             errors[j] = if all > 0.0 { (bad / all) as f32 } else { 0.0 };
             let p = &mut pooled[j];
             p.0 += bad;
             p.1 += rows_in_batch;
             estimate[j] = if p.1 > 0 {
-                p.0 / p.1 as f64 * rows.len() as f64
+                p.0 / p.1 as f64 * unknown as f64
             } else {
                 0.0
             };
             if errors[j] <= params.validation_threshold {
                 continue;
             }
-            let traced = nonzero[j] - rows.len();
+            let traced = nonzero[j] - unknown;
             let capped = traced as f32 >= params.max_sample_rate * nonzero[j] as f32;
             if capped || report.rounds as usize == params.max_rounds {
                 report.failed.push(j as u32);
                 continue;
             }
             let k = ((params.sample_rate as f64 * nonzero[j] as f64).ceil() as usize).max(1);
+            matrix.unknown_rows_into(j, &mut rows);
             more.extend(stratified(&rows, k, rng).into_iter().map(|i| (i, j as u32)));
             still_open.push(j);
         }
