@@ -147,7 +147,6 @@ pub fn refine_rows(
         .collect();
     by_id.sort_unstable();
     let mut exact = vec![false; matrix.n];
-    let mut guessed: Vec<u32> = Vec::new();
     let (mut values, mut keys): (Vec<Vec3>, Vec<f32>) = (Vec::new(), Vec::new());
     let mut check: Vec<(u32, u32)> = Vec::new();
     // The block's entries row by row (the matrix is stored column by column, and a row's
@@ -219,12 +218,8 @@ pub fn refine_rows(
             continue;
         }
         cut.clear();
-        guessed.clear();
         for (j, &id) in nodes.iter().enumerate() {
             let b = row + j;
-            if block.state[b] == Entry::Unknown {
-                guessed.push(id);
-            }
             let entry = Ranked {
                 key: keys[j],
                 id,
@@ -240,7 +235,6 @@ pub fn refine_rows(
                 cut.hold(entry);
             }
         }
-        guessed.sort_unstable();
         let mut rays = 0u32;
         let mut splits = 0usize;
         cut.refine_lazy(
@@ -254,7 +248,13 @@ pub fn refine_rows(
             },
             |top| {
                 splits += 1;
-                let traced = guessed.binary_search(&top.id).is_err();
+                // Whether the node's visibility at this row was traced: split nodes' children
+                // always are; a node of the slice's cut, unless its entry is a guess.
+                let traced = by_id
+                    .binary_search_by_key(&top.id, |&(id, _)| id)
+                    .map_or(true, |k| {
+                        block.state[row + by_id[k].1 as usize] != Entry::Unknown
+                    });
                 point.split(top, traced, &mut rays)
             },
         );
