@@ -23,8 +23,9 @@ use super::slicing::{RowKey, coord};
 /// Nearest rows kept per row.
 pub const NEIGHBOURS: usize = 24;
 
-/// Each row's nearest rows in the slice, nearest first, with distances.
+/// Each row's nearest rows in the slice, nearest first, with their vote weights.
 pub struct RowNeighbours {
+    /// Per row, its neighbours and their weights 1 / (d + h).
     lists: Vec<Vec<(u32, f32)>>,
     spacing: f32,
     /// For each row r, the rows that have r among their neighbours, as a bit mask over the
@@ -39,7 +40,7 @@ pub struct RowNeighbours {
 impl RowNeighbours {
     /// The neighbour lists of `keys`.
     pub fn new(keys: &[RowKey]) -> Self {
-        let lists = nearest_rows(keys, NEIGHBOURS);
+        let mut lists = nearest_rows(keys, NEIGHBOURS);
         let mut nearest: Vec<f32> = lists
             .iter()
             .filter_map(|l| l.first().map(|e| e.1))
@@ -50,6 +51,11 @@ impl RowNeighbours {
             .copied()
             .unwrap_or(0.0)
             .max(1e-12);
+        for list in &mut lists {
+            for (_, d) in list.iter_mut() {
+                *d = 1.0 / (*d + spacing);
+            }
+        }
         let mut reverse: Vec<Vec<u32>> = vec![Vec::new(); lists.len()];
         for (i, list) in lists.iter().enumerate() {
             for &(r, _) in list {
@@ -383,6 +389,8 @@ impl Seen {
 pub struct Predictor<'a> {
     keys: &'a [RowKey],
     neighbours: &'a RowNeighbours,
+    /// N(j) of each column (the tests' plain scans read it; the votes read `across`).
+    #[cfg(test)]
     nearby: &'a [(u32, u32)],
     /// The traced entries as bit sets.
     bits: TracedBits,
@@ -417,6 +425,7 @@ impl<'a> Predictor<'a> {
         Self {
             keys,
             neighbours,
+            #[cfg(test)]
             nearby,
             bits: TracedBits::new(matrix),
             across,
@@ -430,15 +439,15 @@ impl<'a> Predictor<'a> {
     }
 
     /// The vote for the visibility of entry (i, j), in [0, 1], or `None` when no neighbour in
-    /// either direction is traced.
+    /// either direction is traced. `matrix` is the one the predictor was made from, with no
+    /// trace since (the row's traced entries are read from the predictor's bits).
     pub fn vote_of(&self, matrix: &Reduced, i: usize, j: usize) -> Option<f32> {
         let h = self.neighbours.spacing;
         // Along the column: traced rows among the nearest.
         let (mut sum, mut weight) = (0.0f32, 0.0f32);
-        for &(r, d) in &self.neighbours.lists[i] {
+        for &(r, w) in &self.neighbours.lists[i] {
             let e = matrix.state[matrix.at(r as usize, j)];
             if e.is_sampled() {
-                let w = 1.0 / (d + h);
                 weight += w;
                 if e == Entry::Visible {
                     sum += w;
@@ -456,18 +465,14 @@ impl<'a> Predictor<'a> {
             }
         }
         let row_vote = (weight > 0.0).then(|| sum / weight);
-        // Across the row: the traced entries of N(j).
-        let (lo, hi) = self.nearby[j];
+        // Across the row: the traced entries of N(j), counted on the row's bits.
+        let b = &self.bits;
+        let row = i * b.row_words;
         let (mut seen, mut lit) = (0u32, 0u32);
-        for k in lo as usize..=hi as usize {
-            if k == j {
-                continue;
-            }
-            let e = matrix.state[matrix.at(i, k)];
-            if e.is_sampled() {
-                seen += 1;
-                lit += (e == Entry::Visible) as u32;
-            }
+        let (a, z) = (self.across_at[j] as usize, self.across_at[j + 1] as usize);
+        for &(w, mk) in &self.across[a..z] {
+            seen += (b.row_sampled[row + w as usize] & mk).count_ones();
+            lit += (b.row_visible[row + w as usize] & mk).count_ones();
         }
         let col_vote = (seen > 0).then(|| lit as f32 / seen as f32);
         match (row_vote, col_vote) {
@@ -750,6 +755,49 @@ mod tests {
     use glam::Vec3;
 
     impl Predictor<'_> {
+        /// [`Predictor::vote_of`] written as a plain scan of the matrix's states, weights
+        /// from the distances of the rows' keys: the reference its bit counts and its stored
+        /// weights are checked against.
+        fn vote_by_scan(&self, matrix: &Reduced, i: usize, j: usize) -> Option<f32> {
+            let h = self.neighbours.spacing;
+            let (mut sum, mut weight) = (0.0f32, 0.0f32);
+            for &(r, _) in &self.neighbours.lists[i] {
+                let e = matrix.state[matrix.at(r as usize, j)];
+                if e.is_sampled() {
+                    let d = self.keys[i].distance2(&self.keys[r as usize]).sqrt();
+                    let w = 1.0 / (d + h);
+                    weight += w;
+                    if e == Entry::Visible {
+                        sum += w;
+                    }
+                }
+            }
+            if weight == 0.0 {
+                for r in self.bits.nearest_traced(j, i) {
+                    let w = 1.0 / (self.keys[i].distance2(&self.keys[r as usize]).sqrt() + h);
+                    weight += w;
+                    if matrix.state[matrix.at(r as usize, j)] == Entry::Visible {
+                        sum += w;
+                    }
+                }
+            }
+            let row_vote = (weight > 0.0).then(|| sum / weight);
+            let (lo, hi) = self.nearby[j];
+            let (mut seen, mut lit) = (0u32, 0u32);
+            for k in (lo as usize..=hi as usize).filter(|&k| k != j) {
+                let e = matrix.state[matrix.at(i, k)];
+                seen += e.is_sampled() as u32;
+                lit += (e == Entry::Visible) as u32;
+            }
+            let col_vote = (seen > 0).then(|| lit as f32 / seen as f32);
+            match (row_vote, col_vote) {
+                (Some(r), Some(c)) => Some((2.0 * r + c) / 3.0),
+                (Some(r), None) => Some(r),
+                (None, Some(c)) => Some(c),
+                (None, None) => None,
+            }
+        }
+
         /// [`Predictor::agree`] written as the plain scan of [`Predictor::vote_of`]'s
         /// neighbours: the reference the bit sets are checked against.
         fn agree_by_scan(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
@@ -956,6 +1004,11 @@ mod tests {
                             p.agree_in(&matrix, &column, i),
                             p.agree_by_scan(&matrix, i, j),
                             "{m}x{n}, density {density}, entry ({i}, {j})"
+                        );
+                        assert_eq!(
+                            p.vote_of(&matrix, i, j),
+                            p.vote_by_scan(&matrix, i, j),
+                            "vote, {m}x{n}, density {density}, entry ({i}, {j})"
                         );
                     }
                 }
