@@ -45,14 +45,9 @@ enum Command {
     Merge(MergeArgs),
 }
 
+/// The files `render` and `merge` write beside the EXR, and the PNG's exposure.
 #[derive(Args)]
-struct MergeArgs {
-    /// The parts' EXRs (each with its stats JSON beside it, same name with .json).
-    #[arg(required = true)]
-    parts: Vec<PathBuf>,
-    /// Linear EXR of the frame to write.
-    #[arg(long, short)]
-    out: PathBuf,
+struct ImageOutputs {
     /// Tonemapped sRGB PNG to write [default: the EXR's path with .png].
     #[arg(long)]
     png: Option<PathBuf>,
@@ -62,16 +57,29 @@ struct MergeArgs {
     /// Stats JSON to write [default: the EXR's path with .json].
     #[arg(long)]
     stats: Option<PathBuf>,
-    /// Heatmap PNG of shadow rays per pixel (cut methods add <name>-cut.png) [default: the
-    /// EXR's path with -rays.png].
+    /// Heatmap PNG of shadow rays per pixel (cut methods add <name>-cut.png, the cut size per
+    /// pixel) [default: the EXR's path with -rays.png].
     #[arg(long)]
     heatmap: Option<PathBuf>,
     /// Do not write heatmaps.
     #[arg(long, conflicts_with = "heatmap")]
     no_heatmap: bool,
-    /// PNG exposure in stops, finite and within ±128.
+    /// PNG exposure in stops, finite and within ±128 (the EXR is always linear and unscaled).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     exposure: f32,
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// The parts' EXRs (each with its stats JSON beside it, same name with .json).
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Linear EXR of the frame to write.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// The PNG, stats and heatmap files, and the PNG's exposure.
+    #[command(flatten)]
+    images: ImageOutputs,
 }
 
 #[derive(Args)]
@@ -282,25 +290,9 @@ struct RenderArgs {
     /// Linear EXR to write [default: out/<scene>-<method>.exr].
     #[arg(long, short)]
     out: Option<PathBuf>,
-    /// Tonemapped sRGB PNG to write [default: the EXR's path with .png].
-    #[arg(long)]
-    png: Option<PathBuf>,
-    /// Do not write the PNG.
-    #[arg(long, conflicts_with = "png")]
-    no_png: bool,
-    /// Stats JSON to write [default: the EXR's path with .json].
-    #[arg(long)]
-    stats: Option<PathBuf>,
-    /// Heatmap PNG of shadow rays per pixel (cut methods add <name>-cut.png, the cut size per
-    /// pixel) [default: the EXR's path with -rays.png].
-    #[arg(long)]
-    heatmap: Option<PathBuf>,
-    /// Do not write heatmaps.
-    #[arg(long, conflicts_with = "heatmap")]
-    no_heatmap: bool,
-    /// PNG exposure in stops, finite and within ±128 (the EXR is always linear and unscaled).
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    exposure: f32,
+    /// The PNG, stats and heatmap files, and the PNG's exposure.
+    #[command(flatten)]
+    images: ImageOutputs,
     /// Render only share I of N (0 ≤ I < N) of the frame's grid tiles (those whose index is I
     /// modulo N) and write a part for `merge`: the EXR (one layer per tile at its place in the
     /// frame) and the stats JSON beside it, with the hash of the scene and its meshes, the
@@ -324,12 +316,16 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| output::default_exr(&args.scene.scene, args.method));
     // A part (--tile) writes only its EXR and stats; an explicit --png or --heatmap is refused.
     let part = args.tile.is_some();
-    let png = match (args.no_png, args.png) {
+    let png = match (args.images.no_png, args.images.png) {
         (true, _) => None,
         (false, Some(p)) => Some(p),
         (false, None) => (!part).then(|| output::png_beside(&out)),
     };
-    let stats = Some(args.stats.unwrap_or_else(|| output::stats_beside(&out)));
+    let stats = Some(
+        args.images
+            .stats
+            .unwrap_or_else(|| output::stats_beside(&out)),
+    );
     let settings = args.params.settings(args.method, &args.scene)?;
     let config = RenderConfig {
         scene: args.scene.scene.clone(),
@@ -340,12 +336,12 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         out: out.clone(),
         png: png.clone(),
         stats: stats.clone(),
-        heatmap: match (args.no_heatmap, args.heatmap) {
+        heatmap: match (args.images.no_heatmap, args.images.heatmap) {
             (true, _) => None,
             (false, Some(p)) => Some(p),
             (false, None) => (!part).then(|| output::heatmap_beside(&out)),
         },
-        exposure: args.exposure,
+        exposure: args.images.exposure,
         debug_slices: args.debug_slices,
         tile: args.tile,
     };
@@ -380,19 +376,25 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
 }
 
 fn merge(args: MergeArgs) -> Result<ExitCode> {
-    if !(args.exposure.is_finite() && args.exposure.abs() <= config::MAX_EXPOSURE) {
+    if !(args.images.exposure.is_finite() && args.images.exposure.abs() <= config::MAX_EXPOSURE) {
         bail!(
             "--exposure must be a finite number of stops within ±{}, got {}",
             config::MAX_EXPOSURE,
-            args.exposure
+            args.images.exposure
         );
     }
-    let png = (!args.no_png).then(|| args.png.unwrap_or_else(|| output::png_beside(&args.out)));
+    let png = (!args.images.no_png).then(|| {
+        args.images
+            .png
+            .unwrap_or_else(|| output::png_beside(&args.out))
+    });
     let stats = args
+        .images
         .stats
         .unwrap_or_else(|| output::stats_beside(&args.out));
-    let heatmap = (!args.no_heatmap).then(|| {
-        args.heatmap
+    let heatmap = (!args.images.no_heatmap).then(|| {
+        args.images
+            .heatmap
             .unwrap_or_else(|| output::heatmap_beside(&args.out))
     });
     let cut = heatmap.as_deref().map(output::cut_heatmap_beside);
@@ -426,7 +428,7 @@ fn merge(args: MergeArgs) -> Result<ExitCode> {
     let (w, h) = (image.width, image.height);
     output::write_exr(&args.out, image)?;
     if let Some(p) = &png {
-        output::write_png(p, image, args.exposure)?;
+        output::write_png(p, image, args.images.exposure)?;
     }
     if let Some(p) = &heatmap {
         output::write_heatmap(p, w, h, &merged.pixels.shadow_rays, None)?;
