@@ -474,13 +474,18 @@ impl<'a> Predictor<'a> {
             seen += (b.row_sampled[row + w as usize] & mk).count_ones();
             lit += (b.row_visible[row + w as usize] & mk).count_ones();
         }
-        let col_vote = (seen > 0).then(|| lit as f32 / seen as f32);
-        match (row_vote, col_vote) {
-            (Some(r), Some(c)) => Some((2.0 * r + c) / 3.0),
-            (Some(r), None) => Some(r),
-            (None, Some(c)) => Some(c),
-            (None, None) => None,
-        }
+        combine(row_vote, (seen > 0).then(|| lit as f32 / seen as f32))
+    }
+}
+
+/// An entry's vote from those of its neighbouring rows (`row_vote`) and of its neighbouring
+/// columns N(j) (`col_vote`), weighted 2 : 1 where both exist.
+fn combine(row_vote: Option<f32>, col_vote: Option<f32>) -> Option<f32> {
+    match (row_vote, col_vote) {
+        (Some(r), Some(c)) => Some((2.0 * r + c) / 3.0),
+        (Some(r), None) => Some(r),
+        (None, Some(c)) => Some(c),
+        (None, None) => None,
     }
 }
 
@@ -773,11 +778,18 @@ mod tests {
                 }
             }
             if weight == 0.0 {
-                for r in self.bits.nearest_traced(j, i) {
-                    let w = 1.0 / (self.keys[i].distance2(&self.keys[r as usize]).sqrt() + h);
-                    weight += w;
-                    if matrix.state[matrix.at(r as usize, j)] == Entry::Visible {
-                        sum += w;
+                // The column's traced rows: the two before i and the two from i on, in kd
+                // order, i itself dropped.
+                let rows: Vec<usize> = (0..matrix.m)
+                    .filter(|&r| matrix.state[matrix.at(r, j)].is_sampled())
+                    .collect();
+                let at = rows.partition_point(|&r| r < i);
+                let window = &rows[at.saturating_sub(2)..(at + 2).min(rows.len())];
+                for &r in window.iter().filter(|&&r| r != i) {
+                    let d = self.keys[i].distance2(&self.keys[r]).sqrt();
+                    weight += 1.0 / (d + h);
+                    if matrix.state[matrix.at(r, j)] == Entry::Visible {
+                        sum += 1.0 / (d + h);
                     }
                 }
             }
@@ -789,13 +801,7 @@ mod tests {
                 seen += e.is_sampled() as u32;
                 lit += (e == Entry::Visible) as u32;
             }
-            let col_vote = (seen > 0).then(|| lit as f32 / seen as f32);
-            match (row_vote, col_vote) {
-                (Some(r), Some(c)) => Some((2.0 * r + c) / 3.0),
-                (Some(r), None) => Some(r),
-                (None, Some(c)) => Some(c),
-                (None, None) => None,
-            }
+            combine(row_vote, (seen > 0).then(|| lit as f32 / seen as f32))
         }
 
         /// [`Predictor::agree`] written as the plain scan of [`Predictor::vote_of`]'s
