@@ -45,7 +45,8 @@ enum Command {
     Merge(MergeArgs),
 }
 
-/// The files `render` and `merge` write beside the EXR, and the PNG's exposure.
+/// The files `render` and `merge` write beside the EXR (a `render --tile` part writes only
+/// the stats), and the PNG's exposure.
 #[derive(Args)]
 struct ImageOutputs {
     /// Tonemapped sRGB PNG to write [default: the EXR's path with .png].

@@ -140,7 +140,8 @@ impl Borrowed<'_> {
                     })
                 })
                 .collect();
-            let peak = at.iter().fold(Vec3::ZERO, |a, &f| a.max(f));
+            // `f.max(a)`, not `a.max(f)`: a NaN channel of f is not taken into the peak.
+            let peak = at.iter().fold(Vec3::ZERO, |a, &f| f.max(a));
             Probed { at, peak }
         })
     }
@@ -172,13 +173,13 @@ impl List {
         let mut g = 0.0f32;
         let lum = |n: u32| inputs.tree.node(n).lum();
         for k in self.nearby(&lum, slot, inputs.max_walk) {
-            let f = borrowed.get(self.node[k as usize]);
-            // Luminance is monotone in each channel (also as rounded): a node whose peak
-            // cannot raise the maximum has no probe that can.
-            if luminance(intensity * f.peak) <= g {
+            let probed = borrowed.get(self.node[k as usize]);
+            // Intensities and F are ≥ 0 and luminance is monotone in each channel (also as
+            // rounded): a node whose peak cannot raise the maximum has no probe that can.
+            if luminance(intensity * probed.peak) <= g {
                 continue;
             }
-            for &f in &f.at {
+            for &f in &probed.at {
                 g = g.max(luminance(intensity * f));
             }
         }

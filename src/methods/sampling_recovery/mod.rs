@@ -419,7 +419,7 @@ impl SamplingRecovery {
                     .get_or_init(|| {
                         prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby)
                     })
-                    .vote(&matrix, i, j)
+                    .vote(i, j)
             };
             prediction::fill(&matrix, vote, &votes, noisy)
         };

@@ -317,6 +317,16 @@ fn traced_bits(entries: &[Entry]) -> (u64, u64) {
 }
 
 impl TracedBits {
+    /// Whether entry (r, j) is traced, and whether traced visible.
+    #[inline]
+    fn at(&self, r: usize, j: usize) -> (bool, bool) {
+        let (w, bit) = (j * self.col_words + r / 64, 1u64 << (r % 64));
+        (
+            self.col_sampled[w] & bit != 0,
+            self.col_visible[w] & bit != 0,
+        )
+    }
+
     /// The traced rows of column `j` nearest to row `i` in kd order: the two before it and
     /// the two from it on (row `i` itself dropped), ascending — the rows the prediction falls
     /// back on when none of the row's neighbours is traced.
@@ -434,39 +444,37 @@ impl<'a> Predictor<'a> {
     }
 
     /// The vote for the visibility of entry (i, j), in [0, 1]; 1 without traced neighbours.
-    pub fn vote(&self, matrix: &Reduced, i: usize, j: usize) -> f32 {
-        self.vote_of(matrix, i, j).unwrap_or(1.0)
+    pub fn vote(&self, i: usize, j: usize) -> f32 {
+        self.vote_of(i, j).unwrap_or(1.0)
     }
 
     /// The vote for the visibility of entry (i, j), in [0, 1], or `None` when no neighbour in
-    /// either direction is traced. `matrix` is the one the predictor was made from, with no
-    /// trace since (the row's traced entries are read from the predictor's bits).
-    pub fn vote_of(&self, matrix: &Reduced, i: usize, j: usize) -> Option<f32> {
-        let h = self.neighbours.spacing;
+    /// either direction is traced: from the traces the predictor was made with (its bits).
+    pub fn vote_of(&self, i: usize, j: usize) -> Option<f32> {
+        let (b, h) = (&self.bits, self.neighbours.spacing);
         // Along the column: traced rows among the nearest.
         let (mut sum, mut weight) = (0.0f32, 0.0f32);
         for &(r, w) in &self.neighbours.lists[i] {
-            let e = matrix.state[matrix.at(r as usize, j)];
-            if e.is_sampled() {
+            let (traced, visible) = b.at(r as usize, j);
+            if traced {
                 weight += w;
-                if e == Entry::Visible {
+                if visible {
                     sum += w;
                 }
             }
         }
         if weight == 0.0 {
             // None near: the nearest traced rows in kd order, two on each side.
-            for r in self.bits.nearest_traced(j, i) {
+            for r in b.nearest_traced(j, i) {
                 let w = 1.0 / (self.keys[i].distance2(&self.keys[r as usize]).sqrt() + h);
                 weight += w;
-                if matrix.state[matrix.at(r as usize, j)] == Entry::Visible {
+                if b.at(r as usize, j).1 {
                     sum += w;
                 }
             }
         }
         let row_vote = (weight > 0.0).then(|| sum / weight);
         // Across the row: the traced entries of N(j), counted on the row's bits.
-        let b = &self.bits;
         let row = i * b.row_words;
         let (mut seen, mut lit) = (0u32, 0u32);
         let (a, z) = (self.across_at[j] as usize, self.across_at[j + 1] as usize);
@@ -667,7 +675,7 @@ pub fn correct(
                 true => predictor
                     .agree_in(matrix, &column, i)
                     .map(|v| if v { 1.0 } else { 0.0 }),
-                false => predictor.vote_of(matrix, i, j),
+                false => predictor.vote_of(i, j),
             };
             if decide(v, boundary) == Decision::Trace {
                 trace.push((i as u32, j as u32));
@@ -1012,7 +1020,7 @@ mod tests {
                             "{m}x{n}, density {density}, entry ({i}, {j})"
                         );
                         assert_eq!(
-                            p.vote_of(&matrix, i, j),
+                            p.vote_of(i, j),
                             p.vote_by_scan(&matrix, i, j),
                             "vote, {m}x{n}, density {density}, entry ({i}, {j})"
                         );

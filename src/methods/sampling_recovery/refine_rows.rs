@@ -16,8 +16,10 @@
 //! node's bound over the block's box of points, cone of normals and BRDF peak
 //! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks
 //! of 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
-//! VPLs, defaults; blocks of 8, 10.8 M). A row
-//! whose largest loose bound is within ε_row of its total is left as the matrix shaded it.
+//! VPLs, defaults; blocks of 8, 10.8 M). A row whose largest loose bound is within ε_row of
+//! its total is left as the matrix shaded it (that total is the shading's sum, which differs
+//! from the cut's own sum by rounding: a row within rounding of the threshold may be left
+//! where the cut would split, so the block size can change such a row).
 //! Otherwise the nodes whose loose bound is above ε_row × the total get their own bound at
 //! the row, and a row none of whose own bounds is above it is left too. The others start their
 //! cut from these keys, the nodes with keys below the threshold held out of the heap
@@ -249,7 +251,8 @@ pub fn refine_rows(
             |top| {
                 splits += 1;
                 // Whether the node's visibility at this row was traced: split nodes' children
-                // always are; a node of the slice's cut, unless its entry is a guess.
+                // always are; a node of the slice's cut unless its entry is a guess (an entry
+                // with U = 0 counts as traced: its representative gives nothing here).
                 let traced = by_id
                     .binary_search_by_key(&top.id, |&(id, _)| id)
                     .map_or(true, |k| {

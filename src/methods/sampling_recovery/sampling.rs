@@ -114,7 +114,7 @@ pub fn sample(
             rng.shuffle(&mut rows);
             rows.truncate(params.validation_batch);
             for &i in &rows {
-                let vote = predictor.vote_of(matrix, i as usize, j);
+                let vote = predictor.vote_of(i as usize, j);
                 guesses.push(decide(vote, params.boundary_tracing));
                 batch.push((i, j as u32));
             }
