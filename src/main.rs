@@ -70,6 +70,27 @@ struct ImageOutputs {
     exposure: f32,
 }
 
+impl ImageOutputs {
+    /// The PNG, stats and heatmap to write beside the EXR `out`: those given, else the default
+    /// names beside it, except that a part (`part`: `render --tile`) gets no default PNG or
+    /// heatmap.
+    fn paths(&self, out: &Path, part: bool) -> (Option<PathBuf>, PathBuf, Option<PathBuf>) {
+        let pick =
+            |off: bool, given: &Option<PathBuf>, beside: fn(&Path) -> PathBuf| match (off, given) {
+                (true, _) => None,
+                (false, Some(p)) => Some(p.clone()),
+                (false, None) => (!part).then(|| beside(out)),
+            };
+        (
+            pick(self.no_png, &self.png, output::png_beside),
+            self.stats
+                .clone()
+                .unwrap_or_else(|| output::stats_beside(out)),
+            pick(self.no_heatmap, &self.heatmap, output::heatmap_beside),
+        )
+    }
+}
+
 #[derive(Args)]
 struct MergeArgs {
     /// The parts' EXRs (each with its stats JSON beside it, same name with .json).
@@ -316,17 +337,8 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         .out
         .unwrap_or_else(|| output::default_exr(&args.scene.scene, args.method));
     // A part (--tile) writes only its EXR and stats; an explicit --png or --heatmap is refused.
-    let part = args.tile.is_some();
-    let png = match (args.images.no_png, args.images.png) {
-        (true, _) => None,
-        (false, Some(p)) => Some(p),
-        (false, None) => (!part).then(|| output::png_beside(&out)),
-    };
-    let stats = Some(
-        args.images
-            .stats
-            .unwrap_or_else(|| output::stats_beside(&out)),
-    );
+    let (png, stats, heatmap) = args.images.paths(&out, args.tile.is_some());
+    let stats = Some(stats);
     let settings = args.params.settings(args.method, &args.scene)?;
     let config = RenderConfig {
         scene: args.scene.scene.clone(),
@@ -337,11 +349,7 @@ fn render(args: RenderArgs) -> Result<ExitCode> {
         out: out.clone(),
         png: png.clone(),
         stats: stats.clone(),
-        heatmap: match (args.images.no_heatmap, args.images.heatmap) {
-            (true, _) => None,
-            (false, Some(p)) => Some(p),
-            (false, None) => (!part).then(|| output::heatmap_beside(&out)),
-        },
+        heatmap,
         exposure: args.images.exposure,
         debug_slices: args.debug_slices,
         tile: args.tile,
@@ -384,20 +392,7 @@ fn merge(args: MergeArgs) -> Result<ExitCode> {
             args.images.exposure
         );
     }
-    let png = (!args.images.no_png).then(|| {
-        args.images
-            .png
-            .unwrap_or_else(|| output::png_beside(&args.out))
-    });
-    let stats = args
-        .images
-        .stats
-        .unwrap_or_else(|| output::stats_beside(&args.out));
-    let heatmap = (!args.images.no_heatmap).then(|| {
-        args.images
-            .heatmap
-            .unwrap_or_else(|| output::heatmap_beside(&args.out))
-    });
+    let (png, stats, heatmap) = args.images.paths(&args.out, false);
     let cut = heatmap.as_deref().map(output::cut_heatmap_beside);
     let mut outputs: Vec<(&str, &Path)> = vec![("--out", &args.out), ("--stats", &stats)];
     outputs.extend(png.as_deref().map(|p| ("--png", p)));

@@ -148,6 +148,13 @@ pub fn refine_rows(
         .map(|(j, &id)| (id, j as u32))
         .collect();
     by_id.sort_unstable();
+    // The column of a node of the slice's cut (none for a split node's child).
+    let column_of = |id: u32| {
+        by_id
+            .binary_search_by_key(&id, |&(id, _)| id)
+            .ok()
+            .map(|k| by_id[k].1 as usize)
+    };
     let mut exact = vec![false; matrix.n];
     let (mut values, mut keys): (Vec<Vec3>, Vec<f32>) = (Vec::new(), Vec::new());
     let mut check: Vec<(u32, u32)> = Vec::new();
@@ -244,8 +251,7 @@ pub fn refine_rows(
             |top| {
                 // A node of the slice's cut not yet bounded at this row (split nodes' children
                 // are evaluated exactly).
-                let k = by_id.binary_search_by_key(&top.id, |&(id, _)| id).ok()?;
-                let j = by_id[k].1 as usize;
+                let j = column_of(top.id)?;
                 (!std::mem::replace(&mut exact[j], true)).then(|| point.bound(top.id))
             },
             |top| {
@@ -253,11 +259,8 @@ pub fn refine_rows(
                 // Whether the node's visibility at this row was traced: split nodes' children
                 // always are; a node of the slice's cut unless its entry is a guess (an entry
                 // with U = 0 counts as traced: its representative gives nothing here).
-                let traced = by_id
-                    .binary_search_by_key(&top.id, |&(id, _)| id)
-                    .map_or(true, |k| {
-                        block.state[row + by_id[k].1 as usize] != Entry::Unknown
-                    });
+                let traced =
+                    column_of(top.id).is_none_or(|j| block.state[row + j] != Entry::Unknown);
                 point.split(top, traced, &mut rays)
             },
         );
