@@ -102,6 +102,8 @@ pub struct BoundedCut<K> {
     /// total ([`hold`](Self::hold)), and the largest of their keys.
     held: Vec<Ranked<K, Estimate>>,
     held_max: f32,
+    /// Held clusters whose entries are not made yet ([`hold_deferred`](Self::hold_deferred)).
+    deferred: usize,
     total: DVec3,
     epsilon: f32,
 }
@@ -113,6 +115,7 @@ impl<K: Ord + Copy> BoundedCut<K> {
             heap: BinaryHeap::new(),
             held: Vec::new(),
             held_max: f32::NEG_INFINITY,
+            deferred: 0,
             total: DVec3::ZERO,
             epsilon,
         }
@@ -123,6 +126,7 @@ impl<K: Ord + Copy> BoundedCut<K> {
         self.heap.clear();
         self.held.clear();
         self.held_max = f32::NEG_INFINITY;
+        self.deferred = 0;
         self.total = DVec3::ZERO;
     }
 
@@ -141,6 +145,16 @@ impl<K: Ord + Copy> BoundedCut<K> {
         self.total += e.item.value.as_dvec3();
         self.held_max = self.held_max.max(e.key);
         self.held.push(e);
+    }
+
+    /// [`hold`](Self::hold) `count` clusters without making their entries, for a cut most of
+    /// whose clusters are never split: their estimates sum to `value` and their largest key is
+    /// `max_key`; [`refine_deferred`](Self::refine_deferred)'s `make` gives their entries
+    /// only if they must join the heap.
+    pub fn hold_deferred(&mut self, count: usize, value: DVec3, max_key: f32) {
+        self.total += value;
+        self.held_max = self.held_max.max(max_key);
+        self.deferred += count;
     }
 
     /// Refine until every bound is within ε of the estimate or the cut holds `max` clusters;
@@ -164,20 +178,36 @@ impl<K: Ord + Copy> BoundedCut<K> {
         tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
         split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
     ) {
+        assert_eq!(self.deferred, 0, "deferred clusters need refine_deferred");
+        self.refine_deferred(max, tighten, split, |_| {});
+    }
+
+    /// [`refine_lazy`](Self::refine_lazy) for a cut with clusters held by
+    /// [`hold_deferred`](Self::hold_deferred): `make` appends their entries (once, and only if
+    /// they could be the largest above ε × the total).
+    pub fn refine_deferred(
+        &mut self,
+        max: usize,
+        tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
+        split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+        make: impl FnMut(&mut Vec<Ranked<K, Estimate>>),
+    ) {
         let mut by_bound = ByBound {
             total: &mut self.total,
             held: &mut self.held,
             held_max: &mut self.held_max,
+            deferred: &mut self.deferred,
             epsilon: self.epsilon,
             tighten,
             split,
+            make,
         };
         refine(&mut by_bound, &mut self.heap, max);
     }
 
     /// Clusters in the cut.
     pub fn len(&self) -> usize {
-        self.heap.len() + self.held.len()
+        self.heap.len() + self.held.len() + self.deferred
     }
 
     /// Whether the cut is empty.
@@ -192,8 +222,13 @@ impl<K: Ord + Copy> BoundedCut<K> {
     }
 
     /// The cut's estimate, summed afresh in the order of `order` (the running total only
-    /// steers refinement), so that it does not depend on the heap's layout.
+    /// steers refinement), so that it does not depend on the heap's layout; not for a cut
+    /// with deferred clusters left.
     pub fn sum_in_order<O: Ord>(&self, order: impl Fn(&K) -> O) -> Vec3 {
+        assert_eq!(
+            self.deferred, 0,
+            "the deferred clusters' entries were never made"
+        );
         let mut entries: Vec<&Ranked<K, Estimate>> = self.heap.iter().chain(&self.held).collect();
         entries.sort_unstable_by_key(|e| order(&e.id));
         let sum: DVec3 = entries.iter().map(|e| e.item.value.as_dvec3()).sum();
@@ -203,32 +238,35 @@ impl<K: Ord + Copy> BoundedCut<K> {
 
 /// [`BoundedCut`]'s refinement: by error bound against ε × the running total, its held
 /// clusters admitted when one could be the largest above it, loose keys tightened on top.
-struct ByBound<'a, K, G, F> {
+struct ByBound<'a, K, G, F, M> {
     total: &'a mut DVec3,
     held: &'a mut Vec<Ranked<K, Estimate>>,
     held_max: &'a mut f32,
+    deferred: &'a mut usize,
     epsilon: f32,
     tighten: G,
     split: F,
+    make: M,
 }
 
-impl<K, G, F> ByBound<'_, K, G, F> {
+impl<K, G, F, M> ByBound<'_, K, G, F, M> {
     /// ε × the running total's luminance: the bound a cluster may keep.
     fn threshold(&self) -> f32 {
         self.epsilon * luminance(self.total.as_vec3())
     }
 }
 
-impl<K: Ord + Copy, G, F> Refinement for ByBound<'_, K, G, F>
+impl<K: Ord + Copy, G, F, M> Refinement for ByBound<'_, K, G, F, M>
 where
     G: FnMut(&Ranked<K, Estimate>) -> Option<f32>,
     F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
+    M: FnMut(&mut Vec<Ranked<K, Estimate>>),
 {
     type Id = K;
     type Item = Estimate;
 
     fn size(&self, heap_len: usize) -> usize {
-        heap_len + self.held.len()
+        heap_len + self.held.len() + *self.deferred
     }
 
     fn admit(&mut self, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
@@ -236,6 +274,12 @@ where
         if *self.held_max > self.threshold()
             && heap.peek().is_none_or(|top| *self.held_max >= top.key)
         {
+            if *self.deferred > 0 {
+                let before = self.held.len();
+                (self.make)(self.held);
+                debug_assert_eq!(self.held.len() - before, *self.deferred);
+                *self.deferred = 0;
+            }
             heap.extend(self.held.drain(..));
             *self.held_max = f32::NEG_INFINITY;
         }
@@ -360,9 +404,11 @@ mod tests {
         use crate::rng::{Domain, Rng};
         // Children lose most of their parent's value, so the total falls and held clusters
         // that were fine at the start must be split later.
-        let run = |bar: f32, seed: u64| {
+        // With `deferred`, the held clusters' entries are made only when they join the heap.
+        let run = |bar: f32, seed: u64, deferred: bool| {
             let mut rng = Rng::new(seed, Domain::Method, 0);
             let mut cut = BoundedCut::new(0.05);
+            let mut later = Vec::new();
             for id in 0..200u32 {
                 let key = rng.next_f32() * 10.0;
                 let value = Vec3::splat(rng.next_f32());
@@ -374,27 +420,52 @@ mod tests {
                         visible: true,
                     },
                 };
-                if key > bar { cut.push(e) } else { cut.hold(e) }
+                match (key > bar, deferred) {
+                    (true, _) => cut.push(e),
+                    (false, false) => cut.hold(e),
+                    (false, true) => later.push(e),
+                }
             }
-            let mut split = Vec::new();
-            cut.refine(1000, |e| {
-                split.push(e.id);
-                [0, 1].map(|c| Ranked {
-                    key: e.key * 0.3,
-                    id: 1000 + 2 * e.id + c,
-                    item: Estimate {
-                        value: e.item.value * 0.2,
-                        visible: true,
-                    },
-                })
-            });
-            (split, cut.len(), cut.sum_in_order(|&id| id))
+            let value: DVec3 = later.iter().map(|e| e.item.value.as_dvec3()).sum();
+            let max_key = later.iter().fold(f32::NEG_INFINITY, |a, e| a.max(e.key));
+            cut.hold_deferred(later.len(), value, max_key);
+            let (mut split, mut made) = (Vec::new(), 0);
+            cut.refine_deferred(
+                1000,
+                |_| None,
+                |e| {
+                    split.push(e.id);
+                    [0, 1].map(|c| Ranked {
+                        key: e.key * 0.3,
+                        id: 1000 + 2 * e.id + c,
+                        item: Estimate {
+                            value: e.item.value * 0.2,
+                            visible: true,
+                        },
+                    })
+                },
+                |out| {
+                    made += 1;
+                    out.extend_from_slice(&later);
+                },
+            );
+            assert!(made <= 1);
+            // Deferred entries never made are only in the running total.
+            let sum = if deferred {
+                cut.total()
+            } else {
+                cut.sum_in_order(|&id| id)
+            };
+            (split, cut.len(), sum)
         };
         for seed in 0..4 {
-            let all = run(-1.0, seed);
+            let all = run(-1.0, seed, false);
             assert!(all.0.len() > 20, "{}", all.0.len());
             for bar in [2.0, 5.0, 8.0, 100.0] {
-                assert_eq!(run(bar, seed), all, "bar {bar}, seed {seed}");
+                assert_eq!(run(bar, seed, false), all, "bar {bar}, seed {seed}");
+                let (split, len, sum) = run(bar, seed, true);
+                assert_eq!((split, len), (all.0.clone(), all.1), "deferred, bar {bar}");
+                assert!((sum - all.2).abs().max_element() <= 1e-5 * all.2.max_element());
             }
         }
     }

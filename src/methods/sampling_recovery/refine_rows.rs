@@ -16,15 +16,19 @@
 //! node's bound over the block's box of points, cone of normals and BRDF peak
 //! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks
 //! of 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
-//! VPLs, defaults; blocks of 8, 10.8 M). A row whose largest loose bound is within ε_row of
-//! its total is left as the matrix shaded it (that total is the shading's sum, which differs
-//! from the cut's own sum by rounding: a row within rounding of the threshold may be left
-//! where the cut would split, so the block size can change such a row).
-//! Otherwise the nodes whose loose bound is above ε_row × the total get their own bound at
-//! the row, and a row none of whose own bounds is above it is left too. The others start their
-//! cut from these keys, the nodes with keys below the threshold held out of the heap
-//! ([`BoundedCut::hold`]), and a loose key left is tightened only when it is the largest
-//! ([`BoundedCut::refine_lazy`]), so that the splits are those of the exact bounds.
+//! VPLs, defaults; blocks of 8, 10.8 M). First, though, the guessed entries whose U exceeds
+//! ε_row × their row's total are traced, found column by column and traced in one batch
+//! ([`verify`]). Then a row whose largest loose bound is within ε_row of its total (the
+//! shading's sum, corrected for those rays) is left as it is. Otherwise the nodes whose loose
+//! bound is above ε_row × the total get their own bound at the row, and a row none of whose
+//! own bounds is above it is left too. The others start their cut from these keys: the nodes
+//! above the threshold in the heap, the others held out of it with the rest of the row's total
+//! ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are
+//! read only if the total falls far enough for one of them to be split), and a loose key left
+//! is tightened only when it is the largest ([`BoundedCut::refine_deferred`]), so that the
+//! splits are those of the exact bounds. Copying every refined row's entries into row order
+//! instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3;
+//! this way, 0.20 of 1.17 s (three interleaved runs).
 
 use glam::{DVec3, Vec3};
 
@@ -43,10 +47,6 @@ use crate::shading::brdf_peak;
 
 /// Rows per block of the loose bounds.
 pub const BLOCK: usize = 8;
-
-/// Rows per copy of the matrix's entries into row order ([`Block`]): longer runs of each
-/// column than the bounds' blocks, for the memory's prefetching.
-const COPY: usize = 64;
 
 /// Margin of a loose bound over the exact ones it bounds, for the rounding of their different
 /// formulas.
@@ -82,33 +82,43 @@ fn block_bounds(ctx: &Context, tree: &LightTree, nodes: &[u32], matrix: &Reduced
     out
 }
 
-/// The entries of up to [`COPY`] rows of a matrix, row by row.
-#[derive(Default)]
-struct Block {
-    state: Vec<Entry>,
-    u: Vec<f32>,
-    rgb: Vec<Vec3>,
-    vis: Vec<f64>,
-}
-
-impl Block {
-    /// The rows from `first` (at most [`COPY`] of them).
-    fn fill(&mut self, matrix: &Reduced, d: &[f64], recovery: Option<&Separated>, first: usize) {
-        let (n, rows) = (matrix.n, COPY.min(matrix.m - first));
-        self.state.resize(rows * n, Entry::Zero);
-        self.u.resize(rows * n, 0.0);
-        self.rgb.resize(rows * n, Vec3::ZERO);
-        self.vis.resize(rows * n, 0.0);
-        for j in 0..n {
-            for r in 0..rows {
-                let (k, b) = (matrix.at(first + r, j), r * n + j);
-                self.state[b] = matrix.state[k];
-                self.u[b] = matrix.u[k];
-                self.rgb[b] = matrix.u_rgb[k];
-                self.vis[b] = visibility(matrix, d, recovery, k);
+/// Trace the guessed entries of `matrix` whose U exceeds ε_row × their row's total (a guessed
+/// visibility is a cluster's error too: up to its whole U), and correct the rows' radiance;
+/// returns the rays. Found column by column and traced in one batch; each row's corrections
+/// are added in column order.
+fn verify(
+    matrix: &mut Reduced,
+    d: &[f64],
+    recovery: Option<&Separated>,
+    epsilon: f32,
+    radiance: &mut [Vec3],
+) -> u64 {
+    let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
+    // (row, column, the guessed visibility).
+    let mut check: Vec<(u32, u32, f64)> = Vec::new();
+    for j in 0..matrix.n {
+        let at = matrix.at(0, j);
+        let (state, u) = (&matrix.state[at..][..matrix.m], &matrix.u[at..][..matrix.m]);
+        for (i, bar) in bars.iter().enumerate() {
+            if state[i] == Entry::Unknown && u[i] > *bar {
+                check.push((i as u32, j as u32, visibility(matrix, d, recovery, at + i)));
             }
         }
     }
+    check.sort_unstable_by_key(|&(i, j, _)| (i, j));
+    let entries: Vec<(u32, u32)> = check.iter().map(|&(i, j, _)| (i, j)).collect();
+    matrix.trace(&entries);
+    for row in check.chunk_by(|a, b| a.0 == b.0) {
+        let i = row[0].0 as usize;
+        let mut r = radiance[i].as_dvec3();
+        for &(_, j, v0) in row {
+            let k = matrix.at(i, j as usize);
+            let v1 = visibility(matrix, d, recovery, k);
+            r += matrix.u_rgb[k].as_dvec3() * (v1 - v0);
+        }
+        radiance[i] = r.as_vec3();
+    }
+    entries.len() as u64
 }
 
 /// What the refinement did to a slice.
@@ -155,99 +165,75 @@ pub fn refine_rows(
             .ok()
             .map(|k| by_id[k].1 as usize)
     };
-    let mut exact = vec![false; matrix.n];
-    let (mut values, mut keys): (Vec<Vec3>, Vec<f32>) = (Vec::new(), Vec::new());
-    let mut check: Vec<(u32, u32)> = Vec::new();
-    // The block's entries row by row (the matrix is stored column by column, and a row's
-    // walk across its columns missed the cache on every entry): state, U, RGB U, visibility.
     let n = matrix.n;
-    let mut block = Block::default();
-    for (i, row_radiance) in radiance.iter_mut().enumerate() {
-        if i % COPY == 0 {
-            block.fill(matrix, d, recovery, i);
+    out.verify_rays = verify(matrix, d, recovery, epsilon, radiance);
+    // A row none of whose loose bounds is above ε_row × its total is left as it is: most rows
+    // need no split, and no heap.
+    let loose_max: Vec<f32> = loose
+        .chunks(n)
+        .map(|b| b.iter().fold(0.0f32, |a, &b| a.max(b)))
+        .collect();
+    // An entry's estimate V̂_ij · U_ij, as the cut sums it (f32), and whether it is visible.
+    let estimate = |matrix: &Reduced, i: usize, j: usize| {
+        let k = matrix.at(i, j);
+        Estimate {
+            value: (matrix.u_rgb[k].as_dvec3() * visibility(matrix, d, recovery, k)).as_vec3(),
+            visible: matrix.state[k] == Entry::Visible,
         }
-        let row = (i % COPY) * n;
-        let gp = matrix.points[i];
-        let point = CutPoint::new(ctx, tree, &gp);
-        // Loose bounds first: most rows need no split, and no heap.
-        let bounds = &loose[(i / BLOCK) * n..][..n];
-        let largest = bounds.iter().fold(0.0f32, |a, &b| a.max(b));
-        // A guessed visibility is a cluster's error too: up to its whole U. The row's untraced
-        // entries with U > ε_row × its total are traced, and the row's radiance corrected.
-        let mut total = luminance(*row_radiance);
-        check.clear();
-        check.extend(
-            (0..n as u32)
-                .filter(|&j| {
-                    let b = row + j as usize;
-                    block.state[b] == Entry::Unknown && block.u[b] > epsilon * total
-                })
-                .map(|j| (i as u32, j)),
-        );
-        if !check.is_empty() {
-            let rays_before = matrix.rays[i];
-            matrix.trace(&check);
-            out.verify_rays += (matrix.rays[i] - rays_before) as u64;
-            let mut r = row_radiance.as_dvec3();
-            for &(_, j) in &check {
-                let (k, b) = (matrix.at(i, j as usize), row + j as usize);
-                let v1 = visibility(matrix, d, recovery, k);
-                r += block.rgb[b].as_dvec3() * (v1 - block.vis[b]);
-                block.state[b] = matrix.state[k];
-                block.vis[b] = v1;
-            }
-            *row_radiance = r.as_vec3();
-            total = luminance(*row_radiance);
-        }
-        if largest <= epsilon * total || largest <= 0.0 {
+    };
+    let mut exact = vec![false; n];
+    let mut keys: Vec<f32> = Vec::new();
+    for i in 0..matrix.m {
+        let total = radiance[i];
+        let bar = epsilon * luminance(total);
+        let largest = loose_max[i / BLOCK];
+        if largest <= bar || largest <= 0.0 {
             continue;
         }
-        // The row's estimates, and the threshold as the cut will sum it (in column order).
-        values.clear();
-        values.extend((0..n).map(|j| {
-            let b = row + j;
-            (block.rgb[b].as_dvec3() * block.vis[b]).as_vec3()
-        }));
-        let sum: DVec3 = values.iter().map(|v| v.as_dvec3()).sum();
-        let bar = epsilon * luminance(sum.as_vec3());
+        // Whether a key is above ε_row × the row's total (a NaN key is not).
+        let above = |key: f32| key > bar;
+        let point = CutPoint::new(ctx, tree, &matrix.points[i]);
         // The nodes whose loose bound is above it get their exact bound now: where none is
         // above it either, the refinement would only tighten them and stop, so no heap.
         keys.clear();
-        keys.extend_from_slice(bounds);
+        keys.extend_from_slice(&loose[(i / BLOCK) * n..][..n]);
         exact.fill(false);
         let mut split_any = false;
         for (j, key) in keys.iter_mut().enumerate() {
-            if *key > bar {
+            if above(*key) {
                 *key = point.bound(nodes[j]);
                 exact[j] = true;
-                split_any |= *key > bar && *key > 0.0;
+                split_any |= above(*key) && *key > 0.0;
             }
         }
         if !split_any {
             continue;
         }
+        // The nodes above the bar go into the heap; the others, most of the row's nodes,
+        // are held with the rest of the row's total, their entries made (a walk across the
+        // column-major matrix) only if the total falls far enough for one to be split.
         cut.clear();
-        for (j, &id) in nodes.iter().enumerate() {
-            let b = row + j;
-            let entry = Ranked {
-                key: keys[j],
-                id,
-                item: Estimate {
-                    value: values[j],
-                    visible: block.state[b] == Entry::Visible,
-                },
-            };
-            // Most of a row's nodes are fine at its radiance: no heap for them.
-            if entry.key > bar {
-                cut.push(entry);
+        let (mut pushed, mut pushed_sum, mut held_max) = (0, DVec3::ZERO, f32::NEG_INFINITY);
+        for (j, &key) in keys.iter().enumerate() {
+            if above(key) {
+                let item = estimate(matrix, i, j);
+                pushed += 1;
+                pushed_sum += item.value.as_dvec3();
+                cut.push(Ranked {
+                    key,
+                    id: nodes[j],
+                    item,
+                });
             } else {
-                cut.hold(entry);
+                held_max = held_max.max(key);
             }
         }
+        cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max);
         let mut rays = 0u32;
         let mut splits = 0usize;
-        cut.refine_lazy(
-            nodes.len() + max_splits,
+        let m: &Reduced = matrix;
+        cut.refine_deferred(
+            n + max_splits,
             |top| {
                 // A node of the slice's cut not yet bounded at this row (split nodes' children
                 // are evaluated exactly).
@@ -260,8 +246,20 @@ pub fn refine_rows(
                 // always are; a node of the slice's cut unless its entry is a guess (an entry
                 // with U = 0 counts as traced: its representative gives nothing here).
                 let traced =
-                    column_of(top.id).is_none_or(|j| block.state[row + j] != Entry::Unknown);
+                    column_of(top.id).is_none_or(|j| m.state[m.at(i, j)] != Entry::Unknown);
                 point.split(top, traced, &mut rays)
+            },
+            |held| {
+                held.extend(
+                    keys.iter()
+                        .enumerate()
+                        .filter(|&(_, &key)| !above(key))
+                        .map(|(j, &key)| Ranked {
+                            key,
+                            id: nodes[j],
+                            item: estimate(m, i, j),
+                        }),
+                )
             },
         );
         if splits == 0 {
@@ -275,7 +273,7 @@ pub fn refine_rows(
         matrix.rays[i] += rays;
         // The running total, in f64: no sort of the row's few hundred clusters. Subtracted
         // parents can leave a rounding residue below zero where everything is blocked.
-        *row_radiance = cut.total().max(Vec3::ZERO);
+        radiance[i] = cut.total().max(Vec3::ZERO);
     }
     out
 }
