@@ -316,6 +316,24 @@ fn traced_bits(entries: &[Entry]) -> (u64, u64) {
     (sampled, visible)
 }
 
+/// Bit k: entry k has U > 0 (up to 64 entries), eight at a time as in [`traced_bits`].
+fn nonzero_bits(entries: &[Entry]) -> u64 {
+    const LOW: u64 = 0x0101_0101_0101_0101;
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut nonzero = 0u64;
+    for (c, eight) in entries.chunks(8).enumerate() {
+        let mut bytes = [0u8; 8];
+        for (b, &e) in bytes.iter_mut().zip(eight) {
+            *b = e as u8;
+        }
+        let x = u64::from_le_bytes(bytes);
+        // Zero is 0b00; Unknown, Visible and Blocked have a bit set.
+        let any = (x | x >> 1) & LOW;
+        nonzero |= (any.wrapping_mul(GATHER) >> 56) << (8 * c);
+    }
+    nonzero
+}
+
 impl TracedBits {
     /// Whether entry (r, j) is traced, and whether traced visible.
     #[inline]
@@ -372,26 +390,6 @@ impl TracedBits {
             .into_iter()
             .chain(after)
             .filter(move |&r| r != u32::MAX && r as usize != i)
-    }
-}
-
-/// What a set of traced neighbours holds: any visible, any blocked.
-#[derive(Clone, Copy, Default)]
-struct Seen {
-    visible: bool,
-    blocked: bool,
-}
-
-impl Seen {
-    /// Add the traced bits `sampled` (of which `visible` are visible) under `mask`.
-    #[inline]
-    fn add(&mut self, sampled: u64, visible: u64, mask: u64) {
-        self.visible |= visible & mask != 0;
-        self.blocked |= sampled & !visible & mask != 0;
-    }
-
-    fn mixed(self) -> bool {
-        self.visible && self.blocked
     }
 }
 
@@ -541,45 +539,87 @@ impl Predictor<'_> {
         }
     }
 
-    /// Whether the traced neighbours of entry (i, j) — those [`Predictor::vote_of`] counts,
-    /// in both directions — all agree: `Some(true)` all visible, `Some(false)` all blocked,
-    /// `None` when they disagree or there are none. Exactly the entries whose vote is 1 or 0,
-    /// found without weights and stopping at the first disagreement: the corrector needs no
-    /// more (an entry it does not trace has a vote of 0 or 1). `column` is column j's
-    /// [`ColumnSeen`] ([`Predictor::column`]).
-    pub fn agree_in(&self, matrix: &Reduced, column: &ColumnSeen, i: usize) -> Option<bool> {
-        let (b, j) = (&self.bits, column.j);
-        // Along the column: the row's neighbours.
-        let (w, bit) = (i / 64, i % 64);
-        let mut seen = Seen {
-            visible: column.visible[w] >> bit & 1 == 1,
-            blocked: column.blocked[w] >> bit & 1 == 1,
-        };
-        if seen.mixed() {
-            return None;
-        }
-        if !seen.visible && !seen.blocked {
-            // None near: the nearest traced rows in kd order, two on each side.
-            for r in self.bits.nearest_traced(j, i) {
-                let visible = matrix.state[matrix.at(r as usize, j)] == Entry::Visible;
-                seen.visible |= visible;
-                seen.blocked |= !visible;
+    /// Where the traced neighbours of column j's entries — those [`Predictor::vote_of`]
+    /// counts, in both directions — all agree, for every row at once, into `out`
+    /// ([`ColumnAgreement`]; unspecified for entries with U = 0: nothing asks), `states`
+    /// being column j's states; `column` is scratch for its [`ColumnSeen`]. Exactly the
+    /// entries whose vote is 1 or 0: the corrector needs no more (an entry it does not trace
+    /// has a vote of 0 or 1). Word by word: the rows' neighbours along the column
+    /// ([`Predictor::column`]), the nearest traced rows in kd order for a row none of whose
+    /// neighbours is traced, and the columns of N(j) but j, whole column words at a time.
+    pub fn agreement(
+        &self,
+        j: usize,
+        states: &[Entry],
+        column: &mut ColumnSeen,
+        out: &mut ColumnAgreement,
+    ) {
+        let b = &self.bits;
+        let words = b.col_words;
+        self.column(j, column);
+        out.visible.clear();
+        out.visible.extend_from_slice(&column.visible);
+        out.blocked.clear();
+        out.blocked.extend_from_slice(&column.blocked);
+        // Along the column, for the rows with no traced neighbour: the nearest traced rows
+        // (not for entries with U = 0, whose rows are often dark over long runs).
+        for (w, chunk) in states.chunks(64).enumerate() {
+            let mut none = !(column.visible[w] | column.blocked[w]) & nonzero_bits(chunk);
+            while none != 0 {
+                let bit = none.trailing_zeros();
+                none &= none - 1;
+                for r in b.nearest_traced(j, w * 64 + bit as usize) {
+                    let to = match b.at(r as usize, j).1 {
+                        true => &mut out.visible,
+                        false => &mut out.blocked,
+                    };
+                    to[w] |= 1 << bit;
+                }
             }
-            if seen.mixed() {
-                return None;
-            }
         }
-        // Across the row: the columns of N(j) but j, a word or two of row i's bits.
-        let row = i * b.row_words;
+        // Across the row: the columns of N(j) but j.
         let (a, z) = (self.across_at[j] as usize, self.across_at[j + 1] as usize);
         for &(w, mk) in &self.across[a..z] {
-            let w = row + w as usize;
-            seen.add(b.row_sampled[w], b.row_visible[w], mk);
+            let mut left = mk;
+            while left != 0 {
+                let k = w as usize * 64 + left.trailing_zeros() as usize;
+                left &= left - 1;
+                let sampled = &b.col_sampled[k * words..(k + 1) * words];
+                let visible = &b.col_visible[k * words..(k + 1) * words];
+                for x in 0..words {
+                    out.visible[x] |= visible[x];
+                    out.blocked[x] |= sampled[x] & !visible[x];
+                }
+            }
         }
-        match (seen.visible, seen.blocked) {
-            (true, false) => Some(true),
-            (false, true) => Some(false),
-            _ => None,
+        // Unanimous only.
+        for (v, b) in out.visible.iter_mut().zip(out.blocked.iter_mut()) {
+            (*v, *b) = (*v & !*b, *b & !*v);
+        }
+    }
+}
+
+/// Where the traced neighbours of one column's entries all agree ([`Predictor::agreement`]):
+/// bit i of `visible` (`blocked`) is set where every traced neighbour of row i's entry is
+/// visible (blocked); neither where they disagree or there are none.
+#[derive(Default)]
+pub struct ColumnAgreement {
+    visible: Vec<u64>,
+    blocked: Vec<u64>,
+}
+
+impl ColumnAgreement {
+    /// Row i's agreement: `Some(true)` all visible, `Some(false)` all blocked, `None` when
+    /// its traced neighbours disagree or there are none.
+    #[inline]
+    pub fn of(&self, i: usize) -> Option<bool> {
+        let (w, bit) = (i / 64, i % 64);
+        if self.visible[w] >> bit & 1 == 1 {
+            Some(true)
+        } else if self.blocked[w] >> bit & 1 == 1 {
+            Some(false)
+        } else {
+            None
         }
     }
 }
@@ -624,11 +664,21 @@ pub fn correct(
 ) -> Votes {
     let (m, n) = (matrix.m, matrix.n);
     let mut unlike = vec![false; m];
+    // Each column's agreement, for both passes (nothing is traced until the end).
     let mut column = ColumnSeen::default();
+    let agreements: Vec<ColumnAgreement> = match boundary {
+        true => (0..n)
+            .map(|j| {
+                let mut agree = ColumnAgreement::default();
+                predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
+                agree
+            })
+            .collect(),
+        false => Vec::new(),
+    };
     if boundary {
         let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
-        for j in 0..n {
-            predictor.column(j, &mut column);
+        for (j, agree) in agreements.iter().enumerate() {
             for i in 0..m {
                 let k = matrix.at(i, j);
                 let seen = match matrix.state[k] {
@@ -637,7 +687,7 @@ pub fn correct(
                     _ => continue,
                 };
                 let u = matrix.u[k] as f64;
-                let guess = match predictor.agree_in(matrix, &column, i) {
+                let guess = match agree.of(i) {
                     Some(true) => Decision::Visible,
                     Some(false) => Decision::Blocked,
                     None => Decision::Trace,
@@ -658,9 +708,8 @@ pub fn correct(
     };
     let mut trace = Vec::new();
     for j in 0..n {
-        if boundary {
-            predictor.column(j, &mut column);
-        }
+        // The column's agreement, with the corrector (none without).
+        let agree = agreements.get(j);
         for (i, &unlike) in unlike.iter().enumerate() {
             let k = matrix.at(i, j);
             if matrix.state[k] != Entry::Unknown {
@@ -671,11 +720,9 @@ pub fn correct(
                 continue;
             }
             // With the corrector only unanimous entries stay untraced, and their vote is 0 or 1.
-            let v = match boundary {
-                true => predictor
-                    .agree_in(matrix, &column, i)
-                    .map(|v| if v { 1.0 } else { 0.0 }),
-                false => predictor.vote_of(i, j),
+            let v = match agree {
+                Some(agree) => agree.of(i).map(|v| if v { 1.0 } else { 0.0 }),
+                None => predictor.vote_of(i, j),
             };
             if decide(v, boundary) == Decision::Trace {
                 trace.push((i as u32, j as u32));
@@ -812,7 +859,7 @@ mod tests {
             combine(row_vote, (seen > 0).then(|| lit as f32 / seen as f32))
         }
 
-        /// [`Predictor::agree`] written as the plain scan of [`Predictor::vote_of`]'s
+        /// [`Predictor::agreement`] written as the plain scan of [`Predictor::vote_of`]'s
         /// neighbours: the reference the bit sets are checked against.
         fn agree_by_scan(&self, matrix: &Reduced, i: usize, j: usize) -> Option<bool> {
             let mut seen: Option<bool> = None;
@@ -946,7 +993,9 @@ mod tests {
         for len in [0, 1, 7, 8, 9, 63, 64] {
             let entries: Vec<Entry> = (0..len).map(|_| states[rng.below(4) as usize]).collect();
             let (sampled, visible) = traced_bits(&entries);
+            let nonzero = nonzero_bits(&entries);
             for (k, e) in entries.iter().enumerate() {
+                assert_eq!(nonzero >> k & 1 == 1, *e != Entry::Zero, "{len}: {k} {e:?}");
                 assert_eq!(sampled >> k & 1 == 1, e.is_sampled(), "{len}: {k} {e:?}");
                 assert_eq!(
                     visible >> k & 1 == 1,
@@ -956,8 +1005,8 @@ mod tests {
             }
             if len < 64 {
                 assert_eq!(
-                    (sampled >> len, visible >> len),
-                    (0, 0),
+                    (sampled >> len, visible >> len, nonzero >> len),
+                    (0, 0, 0),
                     "{len}: past the end"
                 );
             }
@@ -1010,15 +1059,17 @@ mod tests {
                     };
                 }
                 let p = Predictor::new(&matrix, &keys, &neighbours, &nearby);
-                let mut column = ColumnSeen::default();
+                let (mut column, mut agree) = (ColumnSeen::default(), ColumnAgreement::default());
                 for j in 0..n {
-                    p.column(j, &mut column);
+                    p.agreement(j, matrix.column_states(j), &mut column, &mut agree);
                     for i in 0..m {
-                        assert_eq!(
-                            p.agree_in(&matrix, &column, i),
-                            p.agree_by_scan(&matrix, i, j),
-                            "{m}x{n}, density {density}, entry ({i}, {j})"
-                        );
+                        if matrix.state[matrix.at(i, j)] != Entry::Zero {
+                            assert_eq!(
+                                agree.of(i),
+                                p.agree_by_scan(&matrix, i, j),
+                                "{m}x{n}, density {density}, entry ({i}, {j})"
+                            );
+                        }
                         assert_eq!(
                             p.vote_of(i, j),
                             p.vote_by_scan(&matrix, i, j),
