@@ -76,7 +76,9 @@ pub fn cut_heatmap_beside(heatmap: &Path) -> PathBuf {
 
 /// Write the file `path` with `write`, atomically: `write` fills a temporary file in the same
 /// folder, which is flushed, synced and renamed over `path` only if `write` succeeded. On any
-/// error the temporary file is removed and `path` is left as it was.
+/// error the temporary file is removed and `path` is left as it was. A `path` that is a
+/// device or a pipe (`--stats /dev/null`) is written in place: a rename would replace it
+/// with a plain file (as root, /dev/null itself).
 pub fn write_atomic<T>(
     path: &Path,
     write: impl FnOnce(&mut BufWriter<File>) -> Result<T>,
@@ -86,6 +88,20 @@ pub fn write_atomic<T>(
             path: path.to_path_buf(),
             message: "is not a file name".into(),
         });
+    }
+    if let Ok(meta) = std::fs::metadata(path)
+        && !meta.is_file()
+        && !meta.is_dir()
+    {
+        let file = File::options()
+            .write(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
+        let mut w = BufWriter::new(file);
+        let value = write(&mut w)?;
+        w.into_inner()
+            .map_err(|e| Error::io(path, e.into_error()))?;
+        return Ok(value);
     }
     let (file, tmp) = temporary_beside(path).map_err(|e| Error::io(folder(path), e))?;
     let result = (|| {

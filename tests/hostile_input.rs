@@ -276,6 +276,30 @@ fn a_bad_output_folder_fails_before_any_work() {
 }
 
 #[test]
+fn a_pipe_or_a_device_is_written_in_place_not_replaced() {
+    // As `--stats /dev/null` once did as root: a rename over the device left a plain file.
+    use std::os::unix::fs::FileTypeExt;
+    let d = common::temp_dir("fifo");
+    let fifo = d.join("stats.fifo");
+    let _ = std::fs::remove_file(&fifo);
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(&fifo).unwrap())
+    };
+    output::write_json(&fifo, &serde_json::json!({"a": 1})).unwrap();
+    assert!(
+        std::fs::symlink_metadata(&fifo)
+            .unwrap()
+            .file_type()
+            .is_fifo(),
+        "the pipe was replaced"
+    );
+    assert_eq!(reader.join().unwrap(), b"{\n  \"a\": 1\n}\n");
+}
+
+#[test]
 fn outputs_are_replaced_whole_or_not_at_all() {
     let d = common::temp_dir("atomic");
     let target = d.join("image.exr");
