@@ -295,43 +295,42 @@ impl TracedBits {
     }
 }
 
-/// Bit k of the first word: entry k is traced; of the second: it is traced visible (up to 64
-/// entries). Eight entries at a time: each byte's two bits (Visible 0b10, Blocked 0b11) are
-/// gathered into eight bits by one multiplication.
-fn traced_bits(entries: &[Entry]) -> (u64, u64) {
-    const LOW: u64 = 0x0101_0101_0101_0101;
+/// Up to 64 entries' states as `K` bit sets, eight entries at a time: `select` maps the eight
+/// states as bytes (Zero 0b00, Unknown 0b01, Visible 0b10, Blocked 0b11) to `K` words with bit
+/// 0 of each byte set or clear, and one multiplication gathers those eight bits.
+#[inline]
+fn gather_bits<const K: usize>(entries: &[Entry], select: impl Fn(u64) -> [u64; K]) -> [u64; K] {
     const GATHER: u64 = 0x0102_0408_1020_4080;
-    let (mut sampled, mut visible) = (0u64, 0u64);
+    let mut out = [0u64; K];
     for (c, eight) in entries.chunks(8).enumerate() {
         let mut bytes = [0u8; 8];
         for (b, &e) in bytes.iter_mut().zip(eight) {
             *b = e as u8;
         }
-        let x = u64::from_le_bytes(bytes);
-        let traced = (x >> 1) & LOW;
-        let lit = traced & !x;
-        sampled |= (traced.wrapping_mul(GATHER) >> 56) << (8 * c);
-        visible |= (lit.wrapping_mul(GATHER) >> 56) << (8 * c);
+        for (o, x) in out.iter_mut().zip(select(u64::from_le_bytes(bytes))) {
+            *o |= (x.wrapping_mul(GATHER) >> 56) << (8 * c);
+        }
     }
+    out
+}
+
+/// Bit 0 of every byte.
+const LOW: u64 = 0x0101_0101_0101_0101;
+
+/// Bit k of the first word: entry k is traced; of the second: it is traced visible (up to 64
+/// entries).
+fn traced_bits(entries: &[Entry]) -> (u64, u64) {
+    let [sampled, visible] = gather_bits(entries, |x| {
+        let traced = (x >> 1) & LOW;
+        [traced, traced & !x]
+    });
     (sampled, visible)
 }
 
-/// Bit k: entry k has U > 0 (up to 64 entries), eight at a time as in [`traced_bits`].
+/// Bit k: entry k has U > 0 (up to 64 entries).
 fn nonzero_bits(entries: &[Entry]) -> u64 {
-    const LOW: u64 = 0x0101_0101_0101_0101;
-    const GATHER: u64 = 0x0102_0408_1020_4080;
-    let mut nonzero = 0u64;
-    for (c, eight) in entries.chunks(8).enumerate() {
-        let mut bytes = [0u8; 8];
-        for (b, &e) in bytes.iter_mut().zip(eight) {
-            *b = e as u8;
-        }
-        let x = u64::from_le_bytes(bytes);
-        // Zero is 0b00; Unknown, Visible and Blocked have a bit set.
-        let any = (x | x >> 1) & LOW;
-        nonzero |= (any.wrapping_mul(GATHER) >> 56) << (8 * c);
-    }
-    nonzero
+    // Zero is 0b00; Unknown, Visible and Blocked have a bit set.
+    gather_bits(entries, |x| [(x | x >> 1) & LOW])[0]
 }
 
 impl TracedBits {
@@ -500,7 +499,6 @@ fn combine(row_vote: Option<f32>, col_vote: Option<f32>) -> Option<f32> {
 /// the column.
 #[derive(Default)]
 pub struct ColumnSeen {
-    j: usize,
     visible: Vec<u64>,
     blocked: Vec<u64>,
 }
@@ -511,7 +509,6 @@ impl Predictor<'_> {
     pub fn column(&self, j: usize, out: &mut ColumnSeen) {
         let b = &self.bits;
         let words = b.col_words;
-        out.j = j;
         out.visible.clear();
         out.visible.resize(words, 0);
         out.blocked.clear();
