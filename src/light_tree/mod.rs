@@ -360,7 +360,7 @@ impl LightTree {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::rng::{Domain, Rng};
 

@@ -16,7 +16,8 @@
 //! node's bound over the block's box of points, cone of normals and BRDF peak
 //! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks
 //! of 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
-//! VPLs, defaults; blocks of 8, 10.8 M). First, though, the guessed entries whose U exceeds
+//! VPLs, defaults; blocks of 8, 10.8 M), found from a first pass over super-blocks of 64 rows
+//! ([`block_bounds`]). First, though, the guessed entries whose U exceeds
 //! ε_row × their row's total are traced, found column by column and traced in one batch
 //! ([`verify`]). Then a row whose largest loose bound is within ε_row of its total (the
 //! shading's sum, corrected for those rays) is left as it is. Otherwise the nodes whose loose
@@ -33,6 +34,7 @@
 use glam::{DVec3, Vec3};
 
 use crate::color::luminance;
+use crate::gather::GatherPoint;
 
 use super::matrix::{Entry, Reduced};
 use super::separation::Separated;
@@ -43,6 +45,7 @@ use crate::light_tree::cone::Cone;
 use crate::methods::Context;
 use crate::methods::lightcuts::CutPoint;
 use crate::methods::refine::{BoundedCut, Estimate, Ranked};
+use crate::scene::Material;
 use crate::shading::brdf_peak;
 
 /// Rows per block of the loose bounds.
@@ -52,32 +55,79 @@ pub const BLOCK: usize = 8;
 /// formulas.
 const LOOSE_MARGIN: f32 = 1.0 + 1e-4;
 
-/// Per block of [`BLOCK`] rows, per column: the node's bound over the block's points (0 for
-/// a leaf), row-major by block.
-fn block_bounds(ctx: &Context, tree: &LightTree, nodes: &[u32], matrix: &Reduced) -> Vec<f32> {
-    let mut out = Vec::with_capacity(matrix.m.div_ceil(BLOCK) * nodes.len());
-    for block in matrix.points.chunks(BLOCK) {
-        let mut cluster = GatherCluster {
-            lo: Vec3::INFINITY,
-            hi: Vec3::NEG_INFINITY,
-            cone: Cone::direction(block[0].normal),
-            brdf_max: Vec3::ZERO,
-        };
-        for gp in block {
-            cluster.lo = cluster.lo.min(gp.position);
-            cluster.hi = cluster.hi.max(gp.position);
-            cluster.cone = Cone::union(cluster.cone, Cone::direction(gp.normal));
-            let m = &ctx.scene.materials[gp.material as usize];
-            cluster.brdf_max = cluster.brdf_max.max(brdf_peak(m));
-        }
-        out.extend(nodes.iter().map(|&id| {
+/// Blocks per super-block: the loose bounds' first pass, over 64 rows.
+const SUPER: usize = 8;
+
+/// The bounds' cluster of the gather points `points`: their box, cone of normals and BRDF peak.
+fn cluster_of(points: &[GatherPoint], materials: &[Material]) -> GatherCluster {
+    let mut cluster = GatherCluster {
+        lo: Vec3::INFINITY,
+        hi: Vec3::NEG_INFINITY,
+        cone: Cone::direction(points[0].normal),
+        brdf_max: Vec3::ZERO,
+    };
+    for gp in points {
+        cluster.lo = cluster.lo.min(gp.position);
+        cluster.hi = cluster.hi.max(gp.position);
+        cluster.cone = Cone::union(cluster.cone, Cone::direction(gp.normal));
+        let m = &materials[gp.material as usize];
+        cluster.brdf_max = cluster.brdf_max.max(brdf_peak(m));
+    }
+    cluster
+}
+
+/// Per block of [`BLOCK`] rows of `points`, per node of `nodes` (the columns): an upper bound
+/// of the node's bound at each of the block's rows (0 for a leaf), row-major by block.
+///
+/// A node is first bounded over a super-block of [`SUPER`] blocks. Where that bound is within
+/// the smallest of its rows' `bars` (ε_row × the row's total), no row of it could split the
+/// node on that bound, and it stands for the node's bound in all of them; only the others are
+/// bounded block by block. So a key above a row's bar is its block's own bound, as with the
+/// blocks alone, at a fraction of the cost: on the dragons at 256², 10k VPLs, α 0.004,
+/// ε_row 0.16, these bounds took 0.077 thread-seconds where the blocks alone took 0.263, and
+/// the exact bounds evaluated at the rows stayed 1 281 264.
+fn block_bounds(
+    points: &[GatherPoint],
+    materials: &[Material],
+    tree: &LightTree,
+    nodes: &[u32],
+    d_min2: f32,
+    bars: &[f32],
+) -> Vec<f32> {
+    let n = nodes.len();
+    let mut out = vec![0.0f32; points.len().div_ceil(BLOCK) * n];
+    let rows = BLOCK * SUPER;
+    for (s, group) in points.chunks(rows).enumerate() {
+        let blocks: Vec<GatherCluster> = group
+            .chunks(BLOCK)
+            .map(|b| cluster_of(b, materials))
+            .collect();
+        let whole = blocks[1..].iter().fold(blocks[0], |a, b| GatherCluster {
+            lo: a.lo.min(b.lo),
+            hi: a.hi.max(b.hi),
+            cone: Cone::union(a.cone, b.cone),
+            brdf_max: a.brdf_max.max(b.brdf_max),
+        });
+        let bar = bars[s * rows..][..group.len()]
+            .iter()
+            .fold(f32::INFINITY, |a, &b| a.min(b));
+        let out = &mut out[s * SUPER * n..];
+        for (j, &id) in nodes.iter().enumerate() {
             let node = tree.node(id);
             if node.is_leaf() {
-                0.0
-            } else {
-                cluster.bound(node, ctx.shading.d_min2) * LOOSE_MARGIN
+                continue;
             }
-        }));
+            let wide = whole.bound(node, d_min2) * LOOSE_MARGIN;
+            if wide <= bar {
+                for b in 0..blocks.len() {
+                    out[b * n + j] = wide;
+                }
+            } else {
+                for (b, cluster) in blocks.iter().enumerate() {
+                    out[b * n + j] = cluster.bound(node, d_min2) * LOOSE_MARGIN;
+                }
+            }
+        }
     }
     out
 }
@@ -150,7 +200,6 @@ pub fn refine_rows(
 ) -> RowRefinement {
     let mut out = RowRefinement::default();
     let mut cut = BoundedCut::new(epsilon);
-    let loose = block_bounds(ctx, tree, nodes, matrix);
     // The slice's nodes by id, for the lazy bounds: (id, column).
     let mut by_id: Vec<(u32, u32)> = nodes
         .iter()
@@ -167,6 +216,15 @@ pub fn refine_rows(
     };
     let n = matrix.n;
     out.verify_rays = verify(matrix, d, recovery, epsilon, radiance);
+    let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
+    let loose = block_bounds(
+        &matrix.points,
+        &ctx.scene.materials,
+        tree,
+        nodes,
+        ctx.shading.d_min2,
+        &bars,
+    );
     // A row none of whose loose bounds is above ε_row × its total is left as it is: most rows
     // need no split, and no heap.
     let loose_max: Vec<f32> = loose
@@ -184,8 +242,7 @@ pub fn refine_rows(
     let mut exact = vec![false; n];
     let mut keys: Vec<f32> = Vec::new();
     for i in 0..matrix.m {
-        let total = radiance[i];
-        let bar = epsilon * luminance(total);
+        let (total, bar) = (radiance[i], bars[i]);
         let largest = loose_max[i / BLOCK];
         if largest <= bar || largest <= 0.0 {
             continue;
@@ -276,4 +333,111 @@ pub fn refine_rows(
         radiance[i] = cut.total().max(Vec3::ZERO);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::light_tree::bounds::Receiver;
+    use crate::light_tree::tests::box_vpls;
+    use crate::light_tree::{Builder, LightTree};
+    use crate::rng::{Domain, Rng};
+    use crate::warp::sample_sphere;
+
+    /// Every key bounds the node's exact bound at every row of its block; and a key above the
+    /// smallest bar of its block's rows is that block's own bound, not the super-block's (a
+    /// super-block bound that stood in above a row's bar would make the row bound its nodes
+    /// at the row more often, or skip nothing, for no other change).
+    #[test]
+    fn loose_keys_bound_every_row_and_stand_in_only_below_the_bars() {
+        let vpls = box_vpls(400, 3);
+        let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
+        let materials = [
+            Material::diffuse("d", Vec3::new(0.6, 0.3, 0.2)),
+            Material {
+                name: "g".into(),
+                kd: Vec3::splat(0.2),
+                ks: Vec3::splat(0.5),
+                ns: 30.0,
+                ke: Vec3::ZERO,
+            },
+        ];
+        let mut r = Rng::new(2, Domain::Method, 0);
+        // 150 rows in patches of 10 along a walk (the kd order's coherence): 3 super-blocks,
+        // the last one short, and a short last block.
+        let mut centre = Vec3::splat(0.5);
+        let points: Vec<GatherPoint> = (0..150)
+            .map(|i| {
+                if i % 10 == 0 {
+                    centre += 0.2 * (Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) - 0.5);
+                }
+                let normal = sample_sphere(r.next_f32(), r.next_f32());
+                GatherPoint {
+                    position: centre + 0.02 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()),
+                    normal,
+                    wo: normal,
+                    material: (i / 37 % 2) as u32,
+                    prim: 0,
+                    pixel: 0,
+                    weight: 1.0,
+                    offset: 0.0,
+                }
+            })
+            .collect();
+        let nodes: Vec<u32> = (0..tree.nodes.len() as u32).collect();
+        let d_min2 = 0.01;
+        // Bars spread over each row's range of bounds, so that both branches are taken.
+        let bars: Vec<f32> = points
+            .iter()
+            .map(|gp| {
+                let rec = Receiver::new(gp, &materials[gp.material as usize]);
+                let top = tree
+                    .nodes
+                    .iter()
+                    .fold(0.0f32, |a, node| a.max(rec.bound(node, d_min2)));
+                top * 10f32.powf(-3.0 * r.next_f32())
+            })
+            .collect();
+        let keys = block_bounds(&points, &materials, &tree, &nodes, d_min2, &bars);
+        let n = nodes.len();
+        assert_eq!(keys.len(), points.len().div_ceil(BLOCK) * n);
+        let (mut stood_in, mut own) = (0, 0);
+        for (b, block) in points.chunks(BLOCK).enumerate() {
+            let cluster = cluster_of(block, &materials);
+            let rows = b * BLOCK..b * BLOCK + block.len();
+            let bar = bars[rows.clone()]
+                .iter()
+                .fold(f32::INFINITY, |a, &x| a.min(x));
+            for (j, &id) in nodes.iter().enumerate() {
+                let node = tree.node(id);
+                let key = keys[b * n + j];
+                if node.is_leaf() {
+                    assert_eq!(key, 0.0);
+                    continue;
+                }
+                for (gp, i) in block.iter().zip(rows.clone()) {
+                    let exact =
+                        Receiver::new(gp, &materials[gp.material as usize]).bound(node, d_min2);
+                    assert!(
+                        key >= exact,
+                        "row {i}, node {id}: key {key} < bound {exact}"
+                    );
+                }
+                let block_own = cluster.bound(node, d_min2) * LOOSE_MARGIN;
+                if key == block_own {
+                    own += 1;
+                } else {
+                    assert!(
+                        key <= bar,
+                        "block {b}, node {id}: key {key} above the bar {bar}, not the block's {block_own}"
+                    );
+                    stood_in += 1;
+                }
+            }
+        }
+        assert!(
+            stood_in > 100 && own > 100,
+            "{stood_in} stood in, {own} own"
+        );
+    }
 }
