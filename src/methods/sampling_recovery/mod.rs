@@ -421,7 +421,7 @@ impl SamplingRecovery {
                     })
                     .vote(i, j)
             };
-            prediction::fill(&matrix, vote, &votes, noisy)
+            prediction::fill(&matrix, vote, votes, noisy)
         };
         held.restore(&mut matrix);
         lap(&mut times, 3);
@@ -448,12 +448,12 @@ impl SamplingRecovery {
             )
         });
         let report = separated.as_ref().map(|s| s.report).unwrap_or_default();
-        let choice = held.choose(&matrix, filled.d.as_slice(), separated.as_ref());
+        let choice = held.choose(&matrix, &filled.guesses, separated.as_ref());
         lap(&mut times, 5);
 
         // Step 8: shading from the recovered matrix (or the predicted one, when it won).
         let recovered = separated.as_ref().filter(|_| choice.use_recovery);
-        let mut radiance = shade::shade(&matrix, filled.d.as_slice(), recovered);
+        let mut radiance = shade::shade(&matrix, &filled.guesses, recovered);
         lap(&mut times, 6);
 
         // Step 9: each row refines its own cut where its bounds are large.
@@ -463,7 +463,7 @@ impl SamplingRecovery {
                 tree,
                 &cut.nodes,
                 &mut matrix,
-                filled.d.as_slice(),
+                &filled.guesses,
                 recovered,
                 p.row_epsilon,
                 p.row_max_splits,

@@ -742,17 +742,32 @@ pub struct Votes {
     visible: Vec<u64>,
 }
 
-impl Votes {
-    /// The prediction of entry `k`: `Some(visible)` where a vote decided it.
-    fn of(&self, k: usize) -> Option<bool> {
-        let bit = |words: &[u64]| words[k / 64] >> (k % 64) & 1 == 1;
-        bit(&self.decided).then(|| bit(&self.visible))
+/// Bit `k` of the bit set `words`.
+#[inline]
+fn bit(words: &[u64], k: usize) -> bool {
+    words[k / 64] >> (k % 64) & 1 == 1
+}
+
+/// The predicted visibility of every untraced entry, as a bit set over the entries (bit k of
+/// entry k set where predicted visible); what the shading reads of an untraced entry when
+/// the slice is not recovered, its V̂ being exactly 1 or 0.
+pub struct Guesses(Vec<u64>);
+
+impl Guesses {
+    /// Whether the untraced entry `k` is predicted visible.
+    #[inline]
+    pub fn visible(&self, k: usize) -> bool {
+        bit(&self.0, k)
     }
 }
 
-/// Step 5's output, the matrices the separation works on.
+/// Step 5's output: the prediction of the untraced entries and, for a slice to be separated,
+/// the matrices the separation works on.
 pub struct Filled {
-    /// D: traced entries exact, untraced ones `U_ij` where predicted visible, else 0.
+    /// The untraced entries' predictions.
+    pub guesses: Guesses,
+    /// D: traced entries exact, untraced ones `U_ij` where predicted visible, else 0; 0 × 0
+    /// unless asked for.
     pub d: DMatrix<f64>,
     /// Q: ±1/U_ij on untraced entries predicted visible / blocked (0 where U ≈ 0 and on
     /// traced entries), the weights of the separation's sphere constraint (methods.md §2.7);
@@ -762,21 +777,36 @@ pub struct Filled {
     pub traced: Vec<bool>,
 }
 
-/// Fill D, and with `separation` Q and the traced entries (the separation's inputs; two
-/// more m × n arrays that nothing else reads): every untraced entry predicted from its vote
-/// in `votes` (from [`correct`]), or by `vote` (i, j) ≥ ½ where none decided it (entries held
-/// out after the votes).
+/// Predict every untraced entry of `matrix`: from its vote in `votes` (from [`correct`]), or by
+/// `vote` (i, j) ≥ ½ where none decided it (entries held out after the votes, which only a
+/// slice to be separated has); and with `separation`, fill D, Q and the traced entries (the
+/// separation's inputs, three m × n arrays that nothing else reads).
 pub fn fill(
     matrix: &Reduced,
     vote: impl Fn(usize, usize) -> f32,
-    votes: &Votes,
+    votes: Votes,
     separation: bool,
 ) -> Filled {
     let (m, n) = (matrix.m, matrix.n);
+    let Votes {
+        decided,
+        visible: mut guessed,
+    } = votes;
+    if !separation {
+        debug_assert!(
+            (0..m * n).all(|k| matrix.state[k] != Entry::Unknown || bit(&decided, k)),
+            "an untraced entry without a vote, and no separation"
+        );
+        return Filled {
+            guesses: Guesses(guessed),
+            d: DMatrix::zeros(0, 0),
+            q: DMatrix::zeros(0, 0),
+            traced: Vec::new(),
+        };
+    }
     let mut d = DMatrix::<f64>::zeros(m, n);
-    let (qm, qn) = if separation { (m, n) } else { (0, 0) };
-    let mut q = DMatrix::<f64>::zeros(qm, qn);
-    let mut traced = vec![false; qm * qn];
+    let mut q = DMatrix::<f64>::zeros(m, n);
+    let mut traced = vec![false; m * n];
     let u_max = matrix.u.iter().copied().fold(0.0f32, f32::max) as f64;
     for j in 0..n {
         for i in 0..m {
@@ -786,23 +816,31 @@ pub fn fill(
                 Entry::Zero => {}
                 Entry::Visible => {
                     d[k] = u;
-                    if separation {
-                        traced[k] = true;
-                    }
+                    traced[k] = true;
                 }
-                Entry::Blocked if separation => traced[k] = true,
-                Entry::Blocked => {}
+                Entry::Blocked => traced[k] = true,
                 Entry::Unknown => {
-                    let visible = votes.of(k).unwrap_or_else(|| vote(i, j) >= 0.5);
+                    let visible = if bit(&decided, k) {
+                        bit(&guessed, k)
+                    } else {
+                        let v = vote(i, j) >= 0.5;
+                        guessed[k / 64] |= (v as u64) << (k % 64);
+                        v
+                    };
                     d[k] = if visible { u } else { 0.0 };
-                    if separation && u > 1e-6 * u_max {
+                    if u > 1e-6 * u_max {
                         q[k] = if visible { 1.0 / u } else { -1.0 / u };
                     }
                 }
             }
         }
     }
-    Filled { d, q, traced }
+    Filled {
+        guesses: Guesses(guessed),
+        d,
+        q,
+        traced,
+    }
 }
 
 #[cfg(test)]
@@ -1010,21 +1048,22 @@ mod tests {
         }
     }
 
+    /// Never asked: nothing is traced here.
+    struct NoTracer;
+    impl crate::accel::Tracer for NoTracer {
+        fn backend(&self) -> crate::accel::Backend {
+            crate::accel::Backend::Bvh
+        }
+        fn intersect(&self, _: &[crate::accel::Ray], _: &mut [crate::accel::Hit]) {
+            unreachable!()
+        }
+        fn occluded(&self, _: &[crate::accel::Ray], _: &mut [bool]) {
+            unreachable!()
+        }
+    }
+
     #[test]
     fn agreement_from_bits_is_agreement_from_the_entries() {
-        /// Never asked: nothing is traced here.
-        struct NoTracer;
-        impl crate::accel::Tracer for NoTracer {
-            fn backend(&self) -> crate::accel::Backend {
-                crate::accel::Backend::Bvh
-            }
-            fn intersect(&self, _: &[crate::accel::Ray], _: &mut [crate::accel::Hit]) {
-                unreachable!()
-            }
-            fn occluded(&self, _: &[crate::accel::Ray], _: &mut [bool]) {
-                unreachable!()
-            }
-        }
         let mut rng = Rng::new(3, Domain::Method, 0);
         let tracer = NoTracer;
         for (m, n) in [(1, 1), (7, 3), (64, 65), (150, 130), (300, 40)] {
@@ -1075,6 +1114,89 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn fill_predicts_every_untraced_entry_and_only_a_separated_slice_gets_d() {
+        let tracer = NoTracer;
+        let (m, n) = (70, 5);
+        let mut rng = Rng::new(9, Domain::Method, 0);
+        let mut matrix = Reduced::blank(m, n, &tracer);
+        let words = (m * n).div_ceil(64);
+        let mut votes = Votes {
+            decided: vec![0; words],
+            visible: vec![0; words],
+        };
+        // Traced, zero, and untraced entries; of the untraced, a few left undecided (held
+        // out after the votes), which only a slice to be separated has.
+        let mut undecided = Vec::new();
+        for k in 0..m * n {
+            matrix.u[k] = 0.5 + rng.next_f32();
+            matrix.state[k] = match rng.below(5) {
+                0 => Entry::Visible,
+                1 => Entry::Blocked,
+                2 => Entry::Zero,
+                _ => Entry::Unknown,
+            };
+            if matrix.state[k] == Entry::Unknown {
+                if rng.below(6) == 0 {
+                    undecided.push(k);
+                    continue;
+                }
+                votes.decided[k / 64] |= 1 << (k % 64);
+                votes.visible[k / 64] |= (rng.below(2) as u64) << (k % 64);
+            }
+        }
+        assert!(undecided.len() > 10);
+        let vote = |i: usize, j: usize| if (i + j) % 3 == 0 { 0.7 } else { 0.2 };
+        let copy = |v: &Votes| Votes {
+            decided: v.decided.clone(),
+            visible: v.visible.clone(),
+        };
+        // Without the undecided entries: no separation, no D, the votes as they are.
+        for &k in &undecided {
+            matrix.state[k] = Entry::Blocked;
+        }
+        let filled = fill(&matrix, vote, copy(&votes), false);
+        assert_eq!(
+            (filled.d.nrows(), filled.q.nrows(), filled.traced.len()),
+            (0, 0, 0)
+        );
+        for k in 0..m * n {
+            if matrix.state[k] == Entry::Unknown {
+                assert_eq!(
+                    filled.guesses.visible(k),
+                    bit(&votes.visible, k),
+                    "entry {k}"
+                );
+            }
+        }
+        for &k in &undecided {
+            matrix.state[k] = Entry::Unknown;
+        }
+        // With the separation: the undecided ones by their vote, and D from the predictions.
+        let filled = fill(&matrix, vote, votes, true);
+        for k in 0..m * n {
+            let (i, j) = (k % m, k / m);
+            let u = matrix.u[k] as f64;
+            let want = match matrix.state[k] {
+                Entry::Zero | Entry::Blocked => 0.0,
+                Entry::Visible => u,
+                Entry::Unknown => {
+                    let visible = filled.guesses.visible(k);
+                    if undecided.contains(&k) {
+                        assert_eq!(visible, vote(i, j) >= 0.5, "undecided entry {k}");
+                    }
+                    if visible { u } else { 0.0 }
+                }
+            };
+            assert_eq!(filled.d[k], want, "D at {k}");
+            assert_eq!(
+                filled.traced[k],
+                matrix.state[k].is_sampled(),
+                "traced at {k}"
+            );
         }
     }
 }

@@ -9,6 +9,7 @@
 //! recovery shades the slice only where it predicts them better than the prediction does.
 
 use super::matrix::{Entry, Reduced};
+use super::prediction::Guesses;
 use super::separation::Separated;
 use crate::rng::Rng;
 
@@ -99,9 +100,14 @@ impl HeldOut {
         }
     }
 
-    /// Compare the prediction `d` and the recovery `separated` on the held-out entries; the
-    /// recovery wins only if it converged and errs less.
-    pub fn choose(&self, matrix: &Reduced, d: &[f64], separated: Option<&Separated>) -> Choice {
+    /// Compare the predictions `guesses` and the recovery `separated` on the held-out
+    /// entries; the recovery wins only if it converged and errs less.
+    pub fn choose(
+        &self,
+        matrix: &Reduced,
+        guesses: &Guesses,
+        separated: Option<&Separated>,
+    ) -> Choice {
         let (mut prediction, mut recovery) = (0.0, 0.0);
         for &(k, e) in &self.entries {
             let truth = if e == Entry::Visible {
@@ -109,7 +115,12 @@ impl HeldOut {
             } else {
                 0.0
             };
-            prediction += (d[k] - truth).powi(2);
+            let predicted = if guesses.visible(k) {
+                matrix.u[k] as f64
+            } else {
+                0.0
+            };
+            prediction += (predicted - truth).powi(2);
             if let Some(s) = separated {
                 recovery += (recovered(s, matrix, k) - truth).powi(2);
             }

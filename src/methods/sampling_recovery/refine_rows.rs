@@ -37,6 +37,7 @@ use crate::color::luminance;
 use crate::gather::GatherPoint;
 
 use super::matrix::{Entry, Reduced};
+use super::prediction::Guesses;
 use super::separation::Separated;
 use super::shade::visibility;
 use crate::light_tree::LightTree;
@@ -138,7 +139,7 @@ fn block_bounds(
 /// are added in column order.
 fn verify(
     matrix: &mut Reduced,
-    d: &[f64],
+    guesses: &Guesses,
     recovery: Option<&Separated>,
     epsilon: f32,
     radiance: &mut [Vec3],
@@ -151,7 +152,11 @@ fn verify(
         let (state, u) = (&matrix.state[at..][..matrix.m], &matrix.u[at..][..matrix.m]);
         for (i, bar) in bars.iter().enumerate() {
             if state[i] == Entry::Unknown && u[i] > *bar {
-                check.push((i as u32, j as u32, visibility(matrix, d, recovery, at + i)));
+                check.push((
+                    i as u32,
+                    j as u32,
+                    visibility(matrix, guesses, recovery, at + i),
+                ));
             }
         }
     }
@@ -163,7 +168,7 @@ fn verify(
         let mut r = radiance[i].as_dvec3();
         for &(_, j, v0) in row {
             let k = matrix.at(i, j as usize);
-            let v1 = visibility(matrix, d, recovery, k);
+            let v1 = visibility(matrix, guesses, recovery, k);
             r += matrix.u_rgb[k].as_dvec3() * (v1 - v0);
         }
         radiance[i] = r.as_vec3();
@@ -192,7 +197,7 @@ pub fn refine_rows(
     tree: &LightTree,
     nodes: &[u32],
     matrix: &mut Reduced,
-    d: &[f64],
+    guesses: &Guesses,
     recovery: Option<&Separated>,
     epsilon: f32,
     max_splits: usize,
@@ -215,7 +220,7 @@ pub fn refine_rows(
             .map(|k| by_id[k].1 as usize)
     };
     let n = matrix.n;
-    out.verify_rays = verify(matrix, d, recovery, epsilon, radiance);
+    out.verify_rays = verify(matrix, guesses, recovery, epsilon, radiance);
     let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
     let loose = block_bounds(
         &matrix.points,
@@ -235,7 +240,8 @@ pub fn refine_rows(
     let estimate = |matrix: &Reduced, i: usize, j: usize| {
         let k = matrix.at(i, j);
         Estimate {
-            value: (matrix.u_rgb[k].as_dvec3() * visibility(matrix, d, recovery, k)).as_vec3(),
+            value: (matrix.u_rgb[k].as_dvec3() * visibility(matrix, guesses, recovery, k))
+                .as_vec3(),
             visible: matrix.state[k] == Entry::Visible,
         }
     };
