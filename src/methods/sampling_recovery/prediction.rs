@@ -1149,7 +1149,7 @@ mod tests {
             }
         }
         assert!(undecided.len() > 10);
-        let vote = |i: usize, j: usize| if (i + j) % 3 == 0 { 0.7 } else { 0.2 };
+        let vote = |i: usize, j: usize| if (i + j).is_multiple_of(3) { 0.7 } else { 0.2 };
         let copy = |v: &Votes| Votes {
             decided: v.decided.clone(),
             visible: v.visible.clone(),
