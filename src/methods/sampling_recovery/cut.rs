@@ -14,6 +14,7 @@
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use glam::Vec3;
 
@@ -93,10 +94,36 @@ struct List {
     version: Vec<u32>,
 }
 
+/// The hash of a node id for [`Borrowed`]'s cache: one multiplication (the constant of the
+/// Fx hash), where the standard SipHash, made to resist chosen keys, cost the cut more than
+/// its probes (ids here come from the tree, not from a user).
+#[derive(Clone, Copy, Default)]
+struct NodeHasher(u64);
+
+impl Hasher for NodeHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+
+    fn write_u32(&mut self, n: u32) {
+        self.write_u64(n as u64);
+    }
+
+    fn write_u64(&mut self, n: u64) {
+        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
 /// F_k over the probe rows (RGB, unit intensity), cached per node.
 struct Borrowed<'a> {
     inputs: &'a CutInputs<'a>,
-    cache: HashMap<u32, Probed>,
+    cache: HashMap<u32, Probed, BuildHasherDefault<NodeHasher>>,
 }
 
 /// F_k at every probe, and its per-channel largest value over them.
@@ -148,11 +175,12 @@ impl Borrowed<'_> {
 }
 
 impl List {
-    /// The slots of N(slot), walking the list (Eq. 1, capped).
+    /// The slots of N(slot), walking the list (Eq. 1, capped), into `out` (cleared first).
     /// `lum` gives a node's intensity (luminance).
-    fn nearby(&self, lum: &impl Fn(u32) -> f32, slot: u32, max_walk: usize) -> Vec<u32> {
+    fn nearby(&self, lum: &impl Fn(u32) -> f32, slot: u32, max_walk: usize, out: &mut Vec<u32>) {
         let bound = 2.0 * lum(self.node[slot as usize]);
-        let mut out = vec![slot];
+        out.clear();
+        out.push(slot);
         for dir in [&self.prev, &self.next] {
             let walk = || {
                 std::iter::successors(Some(slot), |&s| {
@@ -164,15 +192,22 @@ impl List {
             let passed = walk().map(|s| lum(self.node[s as usize]));
             out.extend(walk().take(reach(bound, passed, max_walk)));
         }
-        out
     }
 
-    /// Γ of `slot`: its intensity on the largest borrowed F over N(slot) and the probes.
-    fn gamma(&self, inputs: &CutInputs, borrowed: &mut Borrowed, slot: u32) -> f32 {
+    /// Γ of `slot`: its intensity on the largest borrowed F over N(slot) and the probes;
+    /// `near` is scratch for N(slot).
+    fn gamma(
+        &self,
+        inputs: &CutInputs,
+        borrowed: &mut Borrowed,
+        slot: u32,
+        near: &mut Vec<u32>,
+    ) -> f32 {
         let intensity = inputs.tree.node(self.node[slot as usize]).intensity;
         let mut g = 0.0f32;
         let lum = |n: u32| inputs.tree.node(n).lum();
-        for k in self.nearby(&lum, slot, inputs.max_walk) {
+        self.nearby(&lum, slot, inputs.max_walk, near);
+        for &k in near.iter() {
             let probed = borrowed.get(self.node[k as usize]);
             // Intensities and F are ≥ 0 and luminance is monotone in each channel (also as
             // rounded): a node whose peak cannot raise the maximum has no probe that can.
@@ -269,13 +304,15 @@ struct ByGamma<'a> {
     borrowed: Borrowed<'a>,
     /// Σ_j Γ_j.
     sum: f64,
+    /// Scratch for a slot's N(j).
+    near: Vec<u32>,
 }
 
 impl ByGamma<'_> {
     /// Recompute Γ of `slot` and push it if it can be split.
     fn refresh(&mut self, heap: &mut BinaryHeap<Ranked<u32, u32>>, slot: u32) {
         let list = &mut self.list;
-        let g = list.gamma(self.inputs, &mut self.borrowed, slot);
+        let g = list.gamma(self.inputs, &mut self.borrowed, slot, &mut self.near);
         self.sum += g as f64 - list.gamma[slot as usize] as f64;
         list.gamma[slot as usize] = g;
         list.version[slot as usize] += 1;
@@ -373,9 +410,10 @@ pub fn cut(inputs: &CutInputs) -> SliceCut {
         list,
         borrowed: Borrowed {
             inputs,
-            cache: HashMap::new(),
+            cache: HashMap::default(),
         },
         sum: 0.0,
+        near: Vec::new(),
     };
     let mut heap = BinaryHeap::new();
     for slot in 0..by_gamma.list.node.len() as u32 {
@@ -447,9 +485,13 @@ mod tests {
                 list.next[order[k - 1] as usize] = slot;
             }
         }
+        let nearby = |slot: u32, max_walk: usize| {
+            let mut out = vec![7, 7];
+            list.nearby(&|n| lum[n as usize], slot, max_walk, &mut out);
+            out
+        };
         let set = |j: usize| {
-            let mut nodes: Vec<i32> = list
-                .nearby(&|n| lum[n as usize], order[j], 16)
+            let mut nodes: Vec<i32> = nearby(order[j], 16)
                 .iter()
                 .map(|&s| list.node[s as usize] as i32 - 3)
                 .collect();
@@ -460,10 +502,6 @@ mod tests {
         assert_eq!(set(2), vec![-2, -1, 0, 1], "N(j−1)");
         assert_eq!(set(3), vec![-1, 0, 1, 2], "N(j)");
         assert_eq!(set(4), vec![-1, 0, 1, 2], "N(j+1)");
-        assert_eq!(
-            list.nearby(&|n| lum[n as usize], order[1], 1).len(),
-            3,
-            "walk cap"
-        );
+        assert_eq!(nearby(order[1], 1).len(), 3, "walk cap");
     }
 }
