@@ -101,9 +101,8 @@ impl RowNeighbours {
 /// distance to a ring is taken short by a margin far above the rounding of the cell
 /// assignment, so nothing nearer is left).
 fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
-    use std::collections::BinaryHeap;
     /// A candidate, ordered by distance, then index.
-    #[derive(PartialEq)]
+    #[derive(Clone, Copy, PartialEq)]
     struct Near(f32, u32);
     impl Eq for Near {}
     impl PartialOrd for Near {
@@ -178,10 +177,12 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
         fill[c] += 1;
     }
     let k = k.min(m.saturating_sub(1));
-    let mut heap: BinaryHeap<Near> = BinaryHeap::with_capacity(k + 1);
+    // The k nearest so far, nearest first: a sorted array, where most candidates are turned
+    // away by its last entry and the rest are inserted in place (k is a few dozen).
+    let mut best: Vec<Near> = Vec::with_capacity(k + 1);
     let mut lists = vec![Vec::new(); m];
     for (i, key) in keys.iter().enumerate() {
-        heap.clear();
+        best.clear();
         let (cx, cy) = (home[i].0 as isize, home[i].1 as isize);
         let (x, y) = (coord(key, a0), coord(key, a1));
         for r in 0isize.. {
@@ -205,7 +206,7 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                     break;
                 }
                 let gap = (gap - margin).max(0.0);
-                if heap.len() == k && heap.peek().is_some_and(|w| gap * gap > w.0) {
+                if best.len() == k && best.last().is_some_and(|w| gap * gap > w.0) {
                     break;
                 }
             }
@@ -216,12 +217,12 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                         continue;
                     }
                     let near = Near(key.distance2(&keys[o as usize]), o);
-                    if heap.len() < k {
-                        heap.push(near);
-                    } else if heap.peek().is_some_and(|w| near < *w) {
-                        heap.pop();
-                        heap.push(near);
+                    if best.len() == k && best.last().is_none_or(|w| near >= *w) {
+                        continue;
                     }
+                    let at = best.partition_point(|w| *w < near);
+                    best.insert(at, near);
+                    best.truncate(k);
                 }
             };
             for gy in (cy - r).max(0)..=(cy + r).min(g1 as isize - 1) {
@@ -240,9 +241,7 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                 }
             }
         }
-        let mut near: Vec<Near> = heap.drain().collect();
-        near.sort_unstable();
-        lists[i] = near.into_iter().map(|Near(d, r)| (r, d.sqrt())).collect();
+        lists[i] = best.iter().map(|&Near(d, r)| (r, d.sqrt())).collect();
     }
     lists
 }
