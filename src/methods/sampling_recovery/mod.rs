@@ -359,7 +359,8 @@ impl SamplingRecovery {
 
         // Step 4: sparse sampling with adaptive rounds, which estimate each column's error.
         let neighbours = prediction::RowNeighbours::new(&keys);
-        let sampling = sampling::sample(&mut matrix, &keys, &neighbours, &cut.nearby, p, &mut rng);
+        let (sampling, mut predictor) =
+            sampling::sample(&mut matrix, &keys, &neighbours, &cut.nearby, p, &mut rng);
         // The flag: the slice's estimated error over its radiance above the threshold; the
         // repair traces its worst columns whole until the estimate is under it.
         let radiance_estimate = estimated_radiance(&matrix);
@@ -374,7 +375,8 @@ impl SamplingRecovery {
         } else {
             Vec::new()
         };
-        trace_columns(&mut matrix, &repaired);
+        let repair_entries = trace_columns(&mut matrix, &repaired);
+        predictor.traced(&matrix, &repair_entries);
         let repair_rays = matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_repair;
         let mut left: f64 = sampling.column_estimate.iter().sum();
         for &j in &repaired {
@@ -389,15 +391,13 @@ impl SamplingRecovery {
 
         // Step 5a: the shadow-boundary corrector traces the entries whose neighbours disagree.
         let rays_before_boundary: u64 = matrix.rays.iter().map(|&r| r as u64).sum();
-        let votes = {
-            let predictor = prediction::Predictor::new(&matrix, &keys, &neighbours, &cut.nearby);
-            prediction::correct(
-                &mut matrix,
-                &predictor,
-                p.boundary_tracing,
-                p.row_error_threshold,
-            )
-        };
+        let votes = prediction::correct(
+            &mut matrix,
+            &predictor,
+            p.boundary_tracing,
+            p.row_error_threshold,
+        );
+        drop(predictor);
         let boundary_rays =
             matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_boundary;
 
@@ -561,8 +561,8 @@ fn repair_columns(column_estimate: &[f64], budget: f64) -> Vec<u32> {
     picked
 }
 
-/// Trace every untraced entry of `columns`.
-fn trace_columns(matrix: &mut Reduced, columns: &[u32]) {
+/// Trace every untraced entry of `columns`; returns them.
+fn trace_columns(matrix: &mut Reduced, columns: &[u32]) -> Vec<(u32, u32)> {
     let entries: Vec<(u32, u32)> = columns
         .iter()
         .flat_map(|&j| {
@@ -573,4 +573,5 @@ fn trace_columns(matrix: &mut Reduced, columns: &[u32]) {
         })
         .collect();
     matrix.trace(&entries);
+    entries
 }

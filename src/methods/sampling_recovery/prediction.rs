@@ -333,6 +333,16 @@ fn nonzero_bits(entries: &[Entry]) -> u64 {
 }
 
 impl TracedBits {
+    /// Record entry (i, j) as traced, visible or not.
+    fn set(&mut self, i: usize, j: usize, visible: bool) {
+        let (w, bit) = (j * self.col_words + i / 64, 1u64 << (i % 64));
+        self.col_sampled[w] |= bit;
+        self.col_visible[w] |= (visible as u64) << (i % 64);
+        let (w, bit) = (i * self.row_words + j / 64, 1u64 << (j % 64));
+        self.row_sampled[w] |= bit;
+        self.row_visible[w] |= (visible as u64) << (j % 64);
+    }
+
     /// Whether entry (r, j) is traced, and whether traced visible.
     #[inline]
     fn at(&self, r: usize, j: usize) -> (bool, bool) {
@@ -436,6 +446,18 @@ impl<'a> Predictor<'a> {
             bits: TracedBits::new(matrix),
             across,
             across_at,
+        }
+    }
+
+    /// Take in the traces of `entries`, just traced in `matrix`: the predictor is then the one
+    /// [`Predictor::new`] would make from `matrix` now, if every entry traced since it was
+    /// made is among those taken in.
+    pub fn traced(&mut self, matrix: &Reduced, entries: &[(u32, u32)]) {
+        for &(i, j) in entries {
+            let (i, j) = (i as usize, j as usize);
+            let state = matrix.state[matrix.at(i, j)];
+            debug_assert!(state.is_sampled(), "({i}, {j}) is not traced");
+            self.bits.set(i, j, state == Entry::Visible);
         }
     }
 
@@ -1196,6 +1218,47 @@ mod tests {
                 matrix.state[k].is_sampled(),
                 "traced at {k}"
             );
+        }
+    }
+
+    #[test]
+    fn a_predictor_that_takes_in_new_traces_is_one_made_afresh() {
+        let tracer = NoTracer;
+        let mut rng = Rng::new(4, Domain::Method, 0);
+        for (m, n) in [(1, 1), (70, 5), (130, 67)] {
+            let keys: Vec<RowKey> = (0..m)
+                .map(|i| RowKey {
+                    p: Vec3::new(i as f32 * 0.01, rng.next_f32() * 0.05, 0.0),
+                    sn: Vec3::ZERO,
+                })
+                .collect();
+            let neighbours = RowNeighbours::new(&keys);
+            let nearby: Vec<(u32, u32)> = (0..n as u32).map(|j| (j, j)).collect();
+            let mut matrix = Reduced::blank(m, n, &tracer);
+            for e in matrix.state.iter_mut() {
+                *e = match rng.below(4) {
+                    0 => Entry::Visible,
+                    1 => Entry::Blocked,
+                    _ => Entry::Unknown,
+                };
+            }
+            let mut predictor = Predictor::new(&matrix, &keys, &neighbours, &nearby);
+            // "Trace" some unknown entries, then take them in.
+            let mut entries = Vec::new();
+            for k in 0..m * n {
+                if matrix.state[k] == Entry::Unknown && rng.below(3) == 0 {
+                    matrix.state[k] = [Entry::Visible, Entry::Blocked][rng.below(2) as usize];
+                    entries.push(((k % m) as u32, (k / m) as u32));
+                }
+            }
+            predictor.traced(&matrix, &entries);
+            let fresh = Predictor::new(&matrix, &keys, &neighbours, &nearby);
+            let (a, b) = (&predictor.bits, &fresh.bits);
+            assert!(!entries.is_empty() || m * n == 1);
+            assert_eq!(a.col_sampled, b.col_sampled, "{m}×{n}");
+            assert_eq!(a.col_visible, b.col_visible, "{m}×{n}");
+            assert_eq!(a.row_sampled, b.row_sampled, "{m}×{n}");
+            assert_eq!(a.row_visible, b.row_visible, "{m}×{n}");
         }
     }
 }

@@ -71,15 +71,15 @@ fn stratified(rows: &[u32], k: usize, rng: &mut Rng) -> Vec<u32> {
         .collect()
 }
 
-/// Sample the slice's matrix.
-pub fn sample(
+/// Sample the slice's matrix; returns the report and a predictor over every entry traced.
+pub fn sample<'a>(
     matrix: &mut Reduced,
-    keys: &[RowKey],
-    neighbours: &RowNeighbours,
-    nearby: &[(u32, u32)],
+    keys: &'a [RowKey],
+    neighbours: &'a RowNeighbours,
+    nearby: &'a [(u32, u32)],
     params: &RecoveryParams,
     rng: &mut Rng,
-) -> SamplingReport {
+) -> (SamplingReport, Predictor<'a>) {
     let n = matrix.n;
     let nonzero: Vec<usize> = (0..n).map(|j| matrix.nonzero(j)).collect();
     // Initial samples.
@@ -95,6 +95,8 @@ pub fn sample(
         entries.extend(picked.into_iter().map(|i| (i, j as u32)));
     }
     matrix.trace(&entries);
+    // One predictor for every round, taking in each round's traces.
+    let mut predictor = Predictor::new(matrix, keys, neighbours, nearby);
 
     let mut report = SamplingReport::default();
     let mut open: Vec<usize> = (0..n).filter(|&j| matrix.has_unknown(j)).collect();
@@ -106,7 +108,6 @@ pub fn sample(
     while !open.is_empty() && (report.rounds as usize) < params.max_rounds {
         report.rounds += 1;
         // Decide a fresh batch per open column from what is traced, then trace it.
-        let predictor = Predictor::new(matrix, keys, neighbours, nearby);
         let mut batch = Vec::new();
         let mut guesses = Vec::new();
         for &j in &open {
@@ -119,8 +120,8 @@ pub fn sample(
                 batch.push((i, j as u32));
             }
         }
-        drop(predictor);
         matrix.trace(&batch);
+        predictor.traced(matrix, &batch);
         // Per column: mispredicted U, all U, rows of the batch.
         let mut wrong = vec![(0.0f64, 0.0f64, 0u32); n];
         for (&(i, j), &guess) in batch.iter().zip(&guesses) {
@@ -167,6 +168,7 @@ pub fn sample(
             still_open.push(j);
         }
         matrix.trace(&more);
+        predictor.traced(matrix, &more);
         open = still_open
             .into_iter()
             .filter(|&j| matrix.has_unknown(j))
@@ -175,5 +177,5 @@ pub fn sample(
     report.worst_error = errors.iter().copied().fold(0.0, f32::max);
     report.column_error = errors;
     report.column_estimate = estimate;
-    report
+    (report, predictor)
 }
