@@ -140,7 +140,7 @@ impl GatherCluster {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::color::luminance;
     use crate::light_tree::tests::box_vpls;
@@ -150,14 +150,9 @@ mod tests {
     use crate::vpl::Vpl;
     use crate::warp::sample_sphere;
 
-    #[test]
-    fn bounds_hold_for_every_vpl_of_every_node() {
-        let vpls = box_vpls(600, 11);
-        let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
-        let mut r = Rng::new(5, Domain::Method, 0);
-        // Coloured materials under coloured VPLs: the luminance of a product is not the
-        // product of the luminances, so bounds must work per channel.
-        let materials = [
+    /// A red diffuse material and a grey glossy one.
+    pub(crate) fn coloured_materials() -> [Material; 2] {
+        [
             Material::diffuse("d", Vec3::new(0.63, 0.065, 0.05)),
             Material {
                 name: "g".into(),
@@ -166,7 +161,17 @@ mod tests {
                 ns: 30.0,
                 ke: Vec3::ZERO,
             },
-        ];
+        ]
+    }
+
+    #[test]
+    fn bounds_hold_for_every_vpl_of_every_node() {
+        let vpls = box_vpls(600, 11);
+        let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
+        let mut r = Rng::new(5, Domain::Method, 0);
+        // Coloured materials under coloured VPLs: the luminance of a product is not the
+        // product of the luminances, so bounds must work per channel.
+        let materials = coloured_materials();
         let d_min2 = 0.01;
         let mut checked = 0;
         let mut leaves = 0;

@@ -870,6 +870,16 @@ mod tests {
     use crate::rng::{Domain, Rng};
     use glam::Vec3;
 
+    /// `m` rows' keys along a thin strip, in order, like a slice's rows in kd order.
+    fn keys_along_a_strip(m: usize, rng: &mut Rng) -> Vec<RowKey> {
+        (0..m)
+            .map(|i| RowKey {
+                p: Vec3::new(i as f32 * 0.01, rng.next_f32() * 0.05, 0.0),
+                sn: Vec3::ZERO,
+            })
+            .collect()
+    }
+
     impl Predictor<'_> {
         /// [`Predictor::vote_of`] written as a plain scan of the matrix's states, weights
         /// from the distances of the rows' keys: the reference its bit counts and its stored
@@ -1088,12 +1098,7 @@ mod tests {
         let mut rng = Rng::new(3, Domain::Method, 0);
         let tracer = NoTracer;
         for (m, n) in [(1, 1), (7, 3), (64, 65), (150, 130), (300, 40)] {
-            let keys: Vec<RowKey> = (0..m)
-                .map(|i| RowKey {
-                    p: Vec3::new(i as f32 * 0.01, rng.next_f32() * 0.05, 0.0),
-                    sn: Vec3::ZERO,
-                })
-                .collect();
+            let keys = keys_along_a_strip(m, &mut rng);
             let neighbours = RowNeighbours::new(&keys);
             let nearby: Vec<(u32, u32)> = (0..n as u32)
                 .map(|j| {
@@ -1226,12 +1231,7 @@ mod tests {
         let tracer = NoTracer;
         let mut rng = Rng::new(4, Domain::Method, 0);
         for (m, n) in [(1, 1), (70, 5), (130, 67)] {
-            let keys: Vec<RowKey> = (0..m)
-                .map(|i| RowKey {
-                    p: Vec3::new(i as f32 * 0.01, rng.next_f32() * 0.05, 0.0),
-                    sn: Vec3::ZERO,
-                })
-                .collect();
+            let keys = keys_along_a_strip(m, &mut rng);
             let neighbours = RowNeighbours::new(&keys);
             let nearby: Vec<(u32, u32)> = (0..n as u32).map(|j| (j, j)).collect();
             let mut matrix = Reduced::blank(m, n, &tracer);

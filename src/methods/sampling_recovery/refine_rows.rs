@@ -345,6 +345,7 @@ pub fn refine_rows(
 mod tests {
     use super::*;
     use crate::light_tree::bounds::Receiver;
+    use crate::light_tree::bounds::tests::coloured_materials;
     use crate::light_tree::tests::box_vpls;
     use crate::light_tree::{Builder, LightTree};
     use crate::rng::{Domain, Rng};
@@ -358,16 +359,7 @@ mod tests {
     fn loose_keys_bound_every_row_and_stand_in_only_below_the_bars() {
         let vpls = box_vpls(400, 3);
         let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
-        let materials = [
-            Material::diffuse("d", Vec3::new(0.6, 0.3, 0.2)),
-            Material {
-                name: "g".into(),
-                kd: Vec3::splat(0.2),
-                ks: Vec3::splat(0.5),
-                ns: 30.0,
-                ke: Vec3::ZERO,
-            },
-        ];
+        let materials = coloured_materials();
         let mut r = Rng::new(2, Domain::Method, 0);
         // 150 rows in patches of 10 along a walk (the kd order's coherence): 3 super-blocks,
         // the last one short, and a short last block.
