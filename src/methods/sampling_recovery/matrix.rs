@@ -33,6 +33,37 @@ impl Entry {
     }
 }
 
+/// Up to 64 entries' states as `K` bit sets, eight entries at a time: `select` maps the eight
+/// states as bytes (Zero 0b00, Unknown 0b01, Visible 0b10, Blocked 0b11) to `K` words with bit
+/// 0 of each byte set or clear, and one multiplication gathers those eight bits.
+#[inline]
+pub(super) fn gather_bits<const K: usize>(
+    entries: &[Entry],
+    select: impl Fn(u64) -> [u64; K],
+) -> [u64; K] {
+    const GATHER: u64 = 0x0102_0408_1020_4080;
+    let mut out = [0u64; K];
+    for (c, eight) in entries.chunks(8).enumerate() {
+        let mut bytes = [0u8; 8];
+        for (b, &e) in bytes.iter_mut().zip(eight) {
+            *b = e as u8;
+        }
+        for (o, x) in out.iter_mut().zip(select(u64::from_le_bytes(bytes))) {
+            *o |= (x.wrapping_mul(GATHER) >> 56) << (8 * c);
+        }
+    }
+    out
+}
+
+/// Bit 0 of every byte.
+pub(super) const LOW: u64 = 0x0101_0101_0101_0101;
+
+/// Bit k: entry k is unknown (up to 64 entries).
+fn unknown_bits(entries: &[Entry]) -> u64 {
+    // Unknown is the one state 0b01.
+    gather_bits(entries, |x| [x & !(x >> 1) & LOW])[0]
+}
+
 /// A slice's reduced matrix.
 pub struct Reduced<'a> {
     /// The slice's gather points, in kd order.
@@ -160,21 +191,21 @@ impl<'a> Reduced<'a> {
     /// [`Reduced::unknown_rows`] into `rows` (cleared first).
     pub fn unknown_rows_into(&self, j: usize, rows: &mut Vec<u32>) {
         rows.clear();
-        rows.extend(
-            self.column_states(j)
-                .iter()
-                .enumerate()
-                .filter(|&(_, &e)| e == Entry::Unknown)
-                .map(|(i, _)| i as u32),
-        );
+        for (w, chunk) in self.column_states(j).chunks(64).enumerate() {
+            let mut left = unknown_bits(chunk);
+            while left != 0 {
+                rows.push((w * 64) as u32 + left.trailing_zeros());
+                left &= left - 1;
+            }
+        }
     }
 
     /// How many entries of column `j` are still unknown.
     pub fn unknown_count(&self, j: usize) -> usize {
         self.column_states(j)
-            .iter()
-            .filter(|&&e| e == Entry::Unknown)
-            .count()
+            .chunks(64)
+            .map(|chunk| unknown_bits(chunk).count_ones() as usize)
+            .sum()
     }
 
     /// Whether column `j` has an entry still unknown.
@@ -188,5 +219,52 @@ impl<'a> Reduced<'a> {
             .iter()
             .filter(|&&e| e != Entry::Zero)
             .count()
+    }
+}
+
+#[cfg(test)]
+pub(super) mod tests {
+    use super::*;
+    use crate::rng::{Domain, Rng};
+
+    /// A tracer for matrices whose tests trace nothing: never asked.
+    pub(in crate::methods::sampling_recovery) struct NoTracer;
+    impl Tracer for NoTracer {
+        fn backend(&self) -> crate::accel::Backend {
+            crate::accel::Backend::Bvh
+        }
+        fn intersect(&self, _: &[crate::accel::Ray], _: &mut [crate::accel::Hit]) {
+            unreachable!()
+        }
+        fn occluded(&self, _: &[crate::accel::Ray], _: &mut [bool]) {
+            unreachable!()
+        }
+    }
+
+    #[test]
+    fn unknown_rows_from_bits_are_those_of_the_states() {
+        let mut rng = Rng::new(6, Domain::Method, 0);
+        let tracer = NoTracer;
+        for m in [1, 7, 63, 64, 65, 130, 1000] {
+            let mut matrix = Reduced::blank(m, 3, &tracer);
+            for (j, density) in [0.0, 0.5, 0.97].into_iter().enumerate() {
+                for i in 0..m {
+                    let k = matrix.at(i, j);
+                    matrix.state[k] = if rng.next_f32() < density {
+                        Entry::Unknown
+                    } else {
+                        [Entry::Zero, Entry::Visible, Entry::Blocked][rng.below(3) as usize]
+                    };
+                }
+                let want: Vec<u32> = (0..m as u32)
+                    .filter(|&i| matrix.state[matrix.at(i as usize, j)] == Entry::Unknown)
+                    .collect();
+                let mut rows = vec![99];
+                matrix.unknown_rows_into(j, &mut rows);
+                assert_eq!(rows, want, "{m} rows, column {j}");
+                assert_eq!(matrix.unknown_count(j), want.len(), "{m} rows, column {j}");
+                assert_eq!(matrix.has_unknown(j), !want.is_empty());
+            }
+        }
     }
 }

@@ -17,7 +17,7 @@
 
 use nalgebra::DMatrix;
 
-use super::matrix::{Entry, Reduced};
+use super::matrix::{Entry, LOW, Reduced, gather_bits};
 use super::slicing::{RowKey, coord};
 
 /// Nearest rows kept per row.
@@ -293,28 +293,6 @@ impl TracedBits {
         b
     }
 }
-
-/// Up to 64 entries' states as `K` bit sets, eight entries at a time: `select` maps the eight
-/// states as bytes (Zero 0b00, Unknown 0b01, Visible 0b10, Blocked 0b11) to `K` words with bit
-/// 0 of each byte set or clear, and one multiplication gathers those eight bits.
-#[inline]
-fn gather_bits<const K: usize>(entries: &[Entry], select: impl Fn(u64) -> [u64; K]) -> [u64; K] {
-    const GATHER: u64 = 0x0102_0408_1020_4080;
-    let mut out = [0u64; K];
-    for (c, eight) in entries.chunks(8).enumerate() {
-        let mut bytes = [0u8; 8];
-        for (b, &e) in bytes.iter_mut().zip(eight) {
-            *b = e as u8;
-        }
-        for (o, x) in out.iter_mut().zip(select(u64::from_le_bytes(bytes))) {
-            *o |= (x.wrapping_mul(GATHER) >> 56) << (8 * c);
-        }
-    }
-    out
-}
-
-/// Bit 0 of every byte.
-const LOW: u64 = 0x0101_0101_0101_0101;
 
 /// Bit k of the first word: entry k is traced; of the second: it is traced visible (up to 64
 /// entries).
@@ -866,6 +844,7 @@ pub fn fill(
 
 #[cfg(test)]
 mod tests {
+    use super::super::matrix::tests::NoTracer;
     use super::*;
     use crate::rng::{Domain, Rng};
     use glam::Vec3;
@@ -1076,20 +1055,6 @@ mod tests {
                     "{len}: past the end"
                 );
             }
-        }
-    }
-
-    /// Never asked: nothing is traced here.
-    struct NoTracer;
-    impl crate::accel::Tracer for NoTracer {
-        fn backend(&self) -> crate::accel::Backend {
-            crate::accel::Backend::Bvh
-        }
-        fn intersect(&self, _: &[crate::accel::Ray], _: &mut [crate::accel::Hit]) {
-            unreachable!()
-        }
-        fn occluded(&self, _: &[crate::accel::Ray], _: &mut [bool]) {
-            unreachable!()
         }
     }
 
