@@ -673,25 +673,29 @@ pub fn correct(
         false => Vec::new(),
     };
     if boundary {
+        // The traced entries only, from the predictor's bits (which hold every trace so far):
+        // mispredicted where the neighbours agree on the other state.
         let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
+        let b = &predictor.bits;
         for (j, agree) in agreements.iter().enumerate() {
-            for i in 0..m {
-                let k = matrix.at(i, j);
-                let seen = match matrix.state[k] {
-                    Entry::Visible => Decision::Visible,
-                    Entry::Blocked => Decision::Blocked,
-                    _ => continue,
-                };
-                let u = matrix.u[k] as f64;
-                let guess = match agree.of(i) {
-                    Some(true) => Decision::Visible,
-                    Some(false) => Decision::Blocked,
-                    None => Decision::Trace,
-                };
-                if guess != Decision::Trace && guess != seen {
-                    bad[i] += u;
+            let at = j * b.col_words;
+            let words = b.col_sampled[at..][..b.col_words]
+                .iter()
+                .zip(&b.col_visible[at..][..b.col_words]);
+            for (w, (&traced, &visible)) in words.enumerate() {
+                let (v, x) = (agree.visible[w], agree.blocked[w]);
+                let wrong = (v & !visible) | (!v & x & visible);
+                let mut left = traced;
+                while left != 0 {
+                    let bit = left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    let i = w * 64 + bit;
+                    let u = matrix.u[matrix.at(i, j)] as f64;
+                    if wrong >> bit & 1 == 1 {
+                        bad[i] += u;
+                    }
+                    all[i] += u;
                 }
-                all[i] += u;
             }
         }
         for i in 0..m {
