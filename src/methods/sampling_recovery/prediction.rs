@@ -647,6 +647,42 @@ pub fn decide(vote: Option<f32>, boundary: bool) -> Decision {
     }
 }
 
+/// The rows whose traced entries the neighbours mispredict (they agree on the other state)
+/// by more than `row_threshold` of the rows' traced U: the corrector traces them whole. The
+/// traced entries are read from `bits` (which must hold every trace of `matrix`), the
+/// mispredicted ones as one word per 64 rows of a column.
+fn unlike_rows(
+    matrix: &Reduced,
+    bits: &TracedBits,
+    agreements: &[ColumnAgreement],
+    row_threshold: f64,
+) -> Vec<bool> {
+    let m = matrix.m;
+    let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
+    for (j, agree) in agreements.iter().enumerate() {
+        let at = j * bits.col_words;
+        let words = bits.col_sampled[at..][..bits.col_words]
+            .iter()
+            .zip(&bits.col_visible[at..][..bits.col_words]);
+        for (w, (&traced, &visible)) in words.enumerate() {
+            let (v, x) = (agree.visible[w], agree.blocked[w]);
+            let wrong = (v & !visible) | (!v & x & visible);
+            let mut left = traced;
+            while left != 0 {
+                let bit = left.trailing_zeros() as usize;
+                left &= left - 1;
+                let i = w * 64 + bit;
+                let u = matrix.u[matrix.at(i, j)] as f64;
+                if wrong >> bit & 1 == 1 {
+                    bad[i] += u;
+                }
+                all[i] += u;
+            }
+        }
+    }
+    (0..m).map(|i| bad[i] > row_threshold * all[i]).collect()
+}
+
 /// Step 5, the corrector (unless `boundary` is off): first the rows unlike their neighbours —
 /// those whose traced entries, each decided from the others (leave-one-out), are mispredicted
 /// by more than `row_threshold` of their U — have every untraced entry traced; then every
@@ -673,34 +709,7 @@ pub fn correct(
         false => Vec::new(),
     };
     if boundary {
-        // The traced entries only, from the predictor's bits (which hold every trace so far):
-        // mispredicted where the neighbours agree on the other state.
-        let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
-        let b = &predictor.bits;
-        for (j, agree) in agreements.iter().enumerate() {
-            let at = j * b.col_words;
-            let words = b.col_sampled[at..][..b.col_words]
-                .iter()
-                .zip(&b.col_visible[at..][..b.col_words]);
-            for (w, (&traced, &visible)) in words.enumerate() {
-                let (v, x) = (agree.visible[w], agree.blocked[w]);
-                let wrong = (v & !visible) | (!v & x & visible);
-                let mut left = traced;
-                while left != 0 {
-                    let bit = left.trailing_zeros() as usize;
-                    left &= left - 1;
-                    let i = w * 64 + bit;
-                    let u = matrix.u[matrix.at(i, j)] as f64;
-                    if wrong >> bit & 1 == 1 {
-                        bad[i] += u;
-                    }
-                    all[i] += u;
-                }
-            }
-        }
-        for i in 0..m {
-            unlike[i] = bad[i] > row_threshold * all[i];
-        }
+        unlike = unlike_rows(matrix, &predictor.bits, &agreements, row_threshold);
     }
     let mut votes = Votes {
         decided: vec![0; (m * n).div_ceil(64)],
@@ -1228,6 +1237,77 @@ mod tests {
             assert_eq!(a.col_visible, b.col_visible, "{m}×{n}");
             assert_eq!(a.row_sampled, b.row_sampled, "{m}×{n}");
             assert_eq!(a.row_visible, b.row_visible, "{m}×{n}");
+        }
+    }
+
+    #[test]
+    fn unlike_rows_from_bits_are_those_of_a_scan_of_the_entries() {
+        let tracer = NoTracer;
+        let mut rng = Rng::new(8, Domain::Method, 0);
+        for (m, n) in [(1, 1), (70, 5), (130, 67)] {
+            let keys = keys_along_a_strip(m, &mut rng);
+            let neighbours = RowNeighbours::new(&keys);
+            let nearby: Vec<(u32, u32)> = (0..n as u32)
+                .map(|j| (j.saturating_sub(2), (j + 2).min(n as u32 - 1)))
+                .collect();
+            let mut matrix = Reduced::blank(m, n, &tracer);
+            // Runs of 64 rows alike, the same in every column, a few entries flipped: the
+            // neighbours (24 rows, N(j)) agree often, and are wrong both ways.
+            let (mut flipped_visible, mut flipped_blocked) = (0, 0);
+            for j in 0..n {
+                for i in 0..m {
+                    let k = matrix.at(i, j);
+                    matrix.u[k] = 0.1 + rng.next_f32();
+                    let visible = (i / 64) % 2 == 0;
+                    let flip = rng.below(40) == 0;
+                    matrix.state[k] = match rng.below(10) {
+                        0 => Entry::Unknown,
+                        _ if visible != flip => Entry::Visible,
+                        _ => Entry::Blocked,
+                    };
+                    if flip && matrix.state[k] == Entry::Visible {
+                        flipped_visible += 1;
+                    } else if flip && matrix.state[k] == Entry::Blocked {
+                        flipped_blocked += 1;
+                    }
+                }
+            }
+            let large = m * n > 1000;
+            assert!(!large || (flipped_visible > 50 && flipped_blocked > 50));
+            let predictor = Predictor::new(&matrix, &keys, &neighbours, &nearby);
+            let mut column = ColumnSeen::default();
+            let agreements: Vec<ColumnAgreement> = (0..n)
+                .map(|j| {
+                    let mut agree = ColumnAgreement::default();
+                    predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
+                    agree
+                })
+                .collect();
+            // The plain scan: every entry, its state and its column's agreement.
+            let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
+            for (j, agree) in agreements.iter().enumerate() {
+                for i in 0..m {
+                    let k = matrix.at(i, j);
+                    let seen = match matrix.state[k] {
+                        Entry::Visible => true,
+                        Entry::Blocked => false,
+                        _ => continue,
+                    };
+                    if agree.of(i).is_some_and(|v| v != seen) {
+                        bad[i] += matrix.u[k] as f64;
+                    }
+                    all[i] += matrix.u[k] as f64;
+                }
+            }
+            for threshold in [0.0, 0.02, 0.3] {
+                let want: Vec<bool> = (0..m).map(|i| bad[i] > threshold * all[i]).collect();
+                let got = unlike_rows(&matrix, &predictor.bits, &agreements, threshold);
+                assert_eq!(got, want, "{m}×{n}, threshold {threshold}");
+                if large && threshold == 0.02 {
+                    let count = got.iter().filter(|&&u| u).count();
+                    assert!(0 < count && count < m, "{count} of {m} rows unlike");
+                }
+            }
         }
     }
 }
