@@ -117,6 +117,17 @@ pub struct GatherCluster {
 }
 
 impl GatherCluster {
+    /// The cluster of the points of `a` and of `b`: the union of their boxes and cones, the
+    /// larger BRDF peak.
+    pub fn union(a: Self, b: Self) -> Self {
+        Self {
+            lo: a.lo.min(b.lo),
+            hi: a.hi.max(b.hi),
+            cone: Cone::union(a.cone, b.cone),
+            brdf_max: a.brdf_max.max(b.brdf_max),
+        }
+    }
+
     /// Upper bound of the luminance of `U_ij` over every gather point i of the cluster and
     /// every VPL j of `node` (visibility bounded by 1).
     pub fn bound(&self, node: &Node, d_min2: f32) -> f32 {

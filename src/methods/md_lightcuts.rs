@@ -146,12 +146,8 @@ fn build_gather(
         nb.rep
     };
     nodes[id as usize] = GatherNode {
-        bounds: GatherCluster {
-            lo,
-            hi,
-            cone: Cone::union(na.bounds.cone, nb.bounds.cone),
-            brdf_max: na.bounds.brdf_max.max(nb.bounds.brdf_max),
-        },
+        // The children's boxes make up this node's (min and max are exact).
+        bounds: GatherCluster::union(na.bounds, nb.bounds),
         strength: total,
         rep,
         children: [a, b],

@@ -315,10 +315,14 @@ impl TracedBits {
     fn set(&mut self, i: usize, j: usize, visible: bool) {
         let (w, bit) = (j * self.col_words + i / 64, 1u64 << (i % 64));
         self.col_sampled[w] |= bit;
-        self.col_visible[w] |= (visible as u64) << (i % 64);
+        if visible {
+            self.col_visible[w] |= bit;
+        }
         let (w, bit) = (i * self.row_words + j / 64, 1u64 << (j % 64));
         self.row_sampled[w] |= bit;
-        self.row_visible[w] |= (visible as u64) << (j % 64);
+        if visible {
+            self.row_visible[w] |= bit;
+        }
     }
 
     /// Whether entry (r, j) is traced, and whether traced visible.
@@ -695,7 +699,6 @@ pub fn correct(
     row_threshold: f64,
 ) -> Votes {
     let (m, n) = (matrix.m, matrix.n);
-    let mut unlike = vec![false; m];
     // Each column's agreement, for both passes (nothing is traced until the end).
     let mut column = ColumnSeen::default();
     let agreements: Vec<ColumnAgreement> = match boundary {
@@ -708,9 +711,10 @@ pub fn correct(
             .collect(),
         false => Vec::new(),
     };
-    if boundary {
-        unlike = unlike_rows(matrix, &predictor.bits, &agreements, row_threshold);
-    }
+    let unlike = match boundary {
+        true => unlike_rows(matrix, &predictor.bits, &agreements, row_threshold),
+        false => vec![false; m],
+    };
     let mut votes = Votes {
         decided: vec![0; (m * n).div_ceil(64)],
         visible: vec![0; (m * n).div_ceil(64)],

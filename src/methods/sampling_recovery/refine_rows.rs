@@ -103,12 +103,9 @@ fn block_bounds(
             .chunks(BLOCK)
             .map(|b| cluster_of(b, materials))
             .collect();
-        let whole = blocks[1..].iter().fold(blocks[0], |a, b| GatherCluster {
-            lo: a.lo.min(b.lo),
-            hi: a.hi.max(b.hi),
-            cone: Cone::union(a.cone, b.cone),
-            brdf_max: a.brdf_max.max(b.brdf_max),
-        });
+        let whole = blocks[1..]
+            .iter()
+            .fold(blocks[0], |a, &b| GatherCluster::union(a, b));
         let bar = bars[s * rows..][..group.len()]
             .iter()
             .fold(f32::INFINITY, |a, &b| a.min(b));
