@@ -214,6 +214,10 @@ impl Report {
 #[derive(Clone, Copy, Debug, Default)]
 struct StepTimes([f64; 8]);
 
+/// The steps' names in the stats. "rays" is the shadow rays of the matrix: the sampling rounds
+/// (with their votes and validation), the repair's columns and the corrector's entries;
+/// "prediction" the corrector's decisions and the fill, the per-entry work without its rays.
+/// The row refinement's rays are its own.
 const STEPS: [&str; 8] = [
     "cut",
     "unshadowed",
@@ -389,17 +393,19 @@ impl SamplingRecovery {
         };
         lap(&mut times, 2);
 
-        // Step 5a: the shadow-boundary corrector traces the entries whose neighbours disagree.
-        let rays_before_boundary: u64 = matrix.rays.iter().map(|&r| r as u64).sum();
-        let votes = prediction::correct(
-            &mut matrix,
+        // Step 5a: the shadow-boundary corrector traces the entries whose neighbours disagree
+        // (their rays are timed with the sampling's).
+        let (votes, boundary) = prediction::correct(
+            &matrix,
             &predictor,
             p.boundary_tracing,
             p.row_error_threshold,
         );
         drop(predictor);
-        let boundary_rays =
-            matrix.rays.iter().map(|&r| r as u64).sum::<u64>() - rays_before_boundary;
+        lap(&mut times, 3);
+        matrix.trace(&boundary);
+        let boundary_rays = boundary.len() as u64;
+        lap(&mut times, 2);
 
         // Only noisy slices are separated (their noise is measured only with the separation
         // on); they hold out traced entries to test it on.

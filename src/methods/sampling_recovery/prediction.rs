@@ -691,13 +691,14 @@ fn unlike_rows(
 /// those whose traced entries, each decided from the others (leave-one-out), are mispredicted
 /// by more than `row_threshold` of their U — have every untraced entry traced; then every
 /// untraced entry whose neighbours disagree is traced. Returns what each remaining entry's vote
-/// decided.
+/// decided, and the entries to trace (in column order), which the caller traces
+/// ([`Reduced::trace`]): they are rays, timed with the sampling's, not per-entry work.
 pub fn correct(
-    matrix: &mut Reduced,
+    matrix: &Reduced,
     predictor: &Predictor,
     boundary: bool,
     row_threshold: f64,
-) -> Votes {
+) -> (Votes, Vec<(u32, u32)>) {
     let (m, n) = (matrix.m, matrix.n);
     // Each column's agreement, for both passes (nothing is traced until the end).
     let mut column = ColumnSeen::default();
@@ -747,8 +748,7 @@ pub fn correct(
             }
         }
     }
-    matrix.trace(&trace);
-    votes
+    (votes, trace)
 }
 
 /// What the corrector's votes decided, as bit sets over the entries (bit k of entry k): which
