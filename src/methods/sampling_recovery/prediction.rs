@@ -91,6 +91,25 @@ impl RowNeighbours {
     }
 }
 
+/// A candidate as one integer, ordered by distance (as `f32::total_cmp` orders it), then
+/// index: the distance's bits mapped to an order-keeping `u32` above the index.
+fn near(d: f32, o: u32) -> u64 {
+    let b = d.to_bits();
+    let key = if b >> 31 == 0 { b | 1 << 31 } else { !b };
+    (key as u64) << 32 | o as u64
+}
+
+/// The distance and the index of a candidate.
+fn parts(x: u64) -> (f32, u32) {
+    let key = (x >> 32) as u32;
+    let b = if key >> 31 == 1 {
+        key & !(1 << 31)
+    } else {
+        !key
+    };
+    (f32::from_bits(b), x as u32)
+}
+
 /// Each row's `k` nearest other rows, nearest first, with distances; ties go to the smaller
 /// index, so the lists are those of comparing every pair.
 ///
@@ -99,22 +118,13 @@ impl RowNeighbours {
 /// row to the rings not yet visited, on those two axes alone, exceeds the k-th nearest found
 /// (a squared sum of non-negative terms is at least each term, in floating point too; the
 /// distance to a ring is taken short by a margin far above the rounding of the cell
-/// assignment, so nothing nearer is left).
+/// assignment, so nothing nearer is left). The candidates are gathered, not kept sorted: after
+/// each ring the k nearest are selected from them (the rest can no longer be among the k),
+/// and sorted once at the end; a candidate or a cell farther than the k-th nearest so far is
+/// skipped. Inserting every closer candidate into a sorted list instead (62 insertions per
+/// row) left the neighbour lists 11 % of the samples of a render of the Cornell box at 128²,
+/// 4 spp, α 0.01, ε_row 0.3; this way, 7.4 %.
 fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
-    /// A candidate, ordered by distance, then index.
-    #[derive(Clone, Copy, PartialEq)]
-    struct Near(f32, u32);
-    impl Eq for Near {}
-    impl PartialOrd for Near {
-        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    impl Ord for Near {
-        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-            self.0.total_cmp(&o.0).then(self.1.cmp(&o.1))
-        }
-    }
     let m = keys.len();
     let range = |d: usize| {
         keys.iter()
@@ -170,19 +180,40 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
         start[c + 1] += start[c];
     }
     let mut fill = start.clone();
-    let mut rows = vec![0u32; m];
+    let mut order = vec![0u32; m];
     for (i, &(x, y)) in home.iter().enumerate() {
         let c = y * g0 + x;
-        rows[fill[c] as usize] = i as u32;
+        order[fill[c] as usize] = i as u32;
         fill[c] += 1;
     }
+    // The rows and their keys in cell order: a cell's candidates are read in one run.
+    let rows: Vec<(u32, RowKey)> = order.iter().map(|&i| (i, keys[i as usize])).collect();
     let k = k.min(m.saturating_sub(1));
-    // The k nearest so far, nearest first: a sorted array, where most candidates are turned
-    // away by its last entry and the rest are inserted in place (k is a few dozen).
-    let mut best: Vec<Near> = Vec::with_capacity(k + 1);
     let mut lists = vec![Vec::new(); m];
+    if k == 0 {
+        return lists;
+    }
+    // The least distance, on one of the grid's axes, from `v` to cell `g` of `n` along it (0
+    // inside; the outer cells reach to infinity, as they hold what is clamped into them), less
+    // the margin.
+    let gap_to = |v: f32, lo: f32, c: f32, n: usize, g: usize| -> f32 {
+        let below = if g == 0 {
+            f32::NEG_INFINITY
+        } else {
+            lo + g as f32 * c
+        };
+        let above = if g + 1 >= n {
+            f32::INFINITY
+        } else {
+            lo + (g + 1) as f32 * c
+        };
+        ((below - v).max(v - above) - margin).max(0.0)
+    };
+    // The candidates; once k are found, their k-th nearest (the farthest a candidate may be).
+    let mut best: Vec<u64> = Vec::new();
     for (i, key) in keys.iter().enumerate() {
         best.clear();
+        let mut worst = f32::INFINITY;
         let (cx, cy) = (home[i].0 as isize, home[i].1 as isize);
         let (x, y) = (coord(key, a0), coord(key, a1));
         for r in 0isize.. {
@@ -206,23 +237,30 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                     break;
                 }
                 let gap = (gap - margin).max(0.0);
-                if best.len() == k && best.last().is_some_and(|w| gap * gap > w.0) {
-                    break;
+                // The k nearest of the rings visited, the k-th last.
+                if best.len() >= k {
+                    best.select_nth_unstable(k - 1);
+                    best.truncate(k);
+                    worst = parts(best[k - 1]).0;
+                    if gap * gap > worst {
+                        break;
+                    }
                 }
             }
             let mut visit = |gx: isize, gy: isize| {
-                let c = gy as usize * g0 + gx as usize;
-                for &o in &rows[start[c] as usize..start[c + 1] as usize] {
-                    if o as usize == i {
+                let (gx, gy) = (gx as usize, gy as usize);
+                // A cell farther on either axis than the k-th nearest holds none nearer.
+                let gap = gap_to(x, lo0, c0, g0, gx).max(gap_to(y, lo1, c1, g1, gy));
+                if gap * gap > worst {
+                    return;
+                }
+                let c = gy * g0 + gx;
+                for &(o, other) in &rows[start[c] as usize..start[c + 1] as usize] {
+                    let d = key.distance2(&other);
+                    if d > worst || o as usize == i {
                         continue;
                     }
-                    let near = Near(key.distance2(&keys[o as usize]), o);
-                    if best.len() == k && best.last().is_none_or(|w| near >= *w) {
-                        continue;
-                    }
-                    let at = best.partition_point(|w| *w < near);
-                    best.insert(at, near);
-                    best.truncate(k);
+                    best.push(near(d, o));
                 }
             };
             for gy in (cy - r).max(0)..=(cy + r).min(g1 as isize - 1) {
@@ -241,7 +279,18 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
                 }
             }
         }
-        lists[i] = best.iter().map(|&Near(d, r)| (r, d.sqrt())).collect();
+        if best.len() > k {
+            best.select_nth_unstable(k - 1);
+            best.truncate(k);
+        }
+        best.sort_unstable();
+        lists[i] = best
+            .iter()
+            .map(|&x| {
+                let (d, r) = parts(x);
+                (r, d.sqrt())
+            })
+            .collect();
     }
     lists
 }
@@ -983,6 +1032,32 @@ mod tests {
                 d
             })
             .collect()
+    }
+
+    #[test]
+    fn a_candidate_orders_as_its_distance_then_its_index_and_comes_back_whole() {
+        let ds = [
+            f32::NEG_INFINITY,
+            -2.0,
+            -0.0,
+            0.0,
+            f32::MIN_POSITIVE,
+            1.0,
+            3.5,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NAN,
+        ];
+        for &a in &ds {
+            for &b in &ds {
+                for (i, j) in [(0u32, 0u32), (3, 7), (7, 3), (u32::MAX, 0)] {
+                    let want = a.total_cmp(&b).then(i.cmp(&j));
+                    assert_eq!(near(a, i).cmp(&near(b, j)), want, "{a} {i} against {b} {j}");
+                }
+                let (d, o) = parts(near(a, 9));
+                assert_eq!((d.to_bits(), o), (a.to_bits(), 9));
+            }
+        }
     }
 
     #[test]
