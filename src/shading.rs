@@ -113,16 +113,44 @@ pub fn brdf_peak(m: &Material) -> Vec3 {
 /// The BRDF `f_r(ω_o, ω_i)` for unit `n`, `wo`, `wi` on the same side.
 #[inline]
 pub fn brdf(m: &Material, n: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
-    let diffuse = diffuse_part(m);
-    if !m.is_glossy() {
-        return diffuse;
+    Bsdf::new(m, n, wo).eval(wi)
+}
+
+/// The BRDF of one material at one normal and outgoing direction, with what does not depend
+/// on ω_i computed once: for the many VPLs of a gather point (or the many gather points of a
+/// column, each with its own).
+#[derive(Clone, Copy, Debug)]
+pub struct Bsdf {
+    /// k_d / π.
+    diffuse: Vec3,
+    /// The Phong lobe: k_s, (n + 2) / 2π, n and ω_r; `None` for a diffuse material.
+    lobe: Option<(Vec3, f32, f32, Vec3)>,
+}
+
+impl Bsdf {
+    /// Material `m` at unit normal `n`, seen from `wo`.
+    #[inline]
+    pub fn new(m: &Material, n: Vec3, wo: Vec3) -> Self {
+        Self {
+            diffuse: diffuse_part(m),
+            lobe: m
+                .is_glossy()
+                .then(|| (m.ks, lobe_norm(m.ns), m.ns, 2.0 * n.dot(wo) * n - wo)),
+        }
     }
-    let wr = 2.0 * n.dot(wo) * n - wo;
-    let c = wr.dot(wi);
-    if c <= 0.0 {
-        return diffuse;
+
+    /// `f_r(ω_o, wi)`.
+    #[inline]
+    pub fn eval(&self, wi: Vec3) -> Vec3 {
+        let Some((ks, norm, ns, wr)) = self.lobe else {
+            return self.diffuse;
+        };
+        let c = wr.dot(wi);
+        if c <= 0.0 {
+            return self.diffuse;
+        }
+        self.diffuse + ks * (norm * c.powf(ns))
     }
-    diffuse + m.ks * (lobe_norm(m.ns) * c.powf(m.ns))
 }
 
 /// Direction from the gather point towards the VPL (unit) and the squared distance
@@ -142,27 +170,54 @@ pub fn direction_to(x: Vec3, vpl: &Vpl) -> (Vec3, Option<f32>) {
 /// `U_ij`, RGB: the contribution of `vpl` to `gp` without visibility.
 #[inline]
 pub fn unshadowed(gp: &GatherPoint, m: &Material, vpl: &Vpl, d_min2: f32) -> Vec3 {
-    let (wi, d2) = direction_to(gp.position, vpl);
-    if d2 == Some(0.0) {
-        // A VPL exactly at the gather point has no direction: it contributes nothing.
-        return Vec3::ZERO;
-    }
-    let cos_theta_i = gp.normal.dot(wi);
-    if cos_theta_i <= 0.0 {
-        return Vec3::ZERO;
-    }
-    let geometry = match (vpl.kind, d2) {
-        (VplKind::Oriented, Some(d2)) => {
-            let cos_theta_j = -vpl.normal.dot(wi);
-            if cos_theta_j <= 0.0 {
-                return Vec3::ZERO;
-            }
-            cos_theta_i * cos_theta_j / d2.max(d_min2)
+    ShadingPoint::new(gp, m).unshadowed(vpl, d_min2)
+}
+
+/// A gather point as [`unshadowed`] sees it, its BRDF prepared once for many VPLs (a column
+/// of a reduced matrix goes down many of these).
+#[derive(Clone, Copy, Debug)]
+pub struct ShadingPoint {
+    position: Vec3,
+    normal: Vec3,
+    bsdf: Bsdf,
+}
+
+impl ShadingPoint {
+    /// Gather point `gp` with its material `m`.
+    #[inline]
+    pub fn new(gp: &GatherPoint, m: &Material) -> Self {
+        Self {
+            position: gp.position,
+            normal: gp.normal,
+            bsdf: Bsdf::new(m, gp.normal, gp.wo),
         }
-        (VplKind::Omni, Some(d2)) => cos_theta_i / d2.max(d_min2),
-        _ => cos_theta_i,
-    };
-    vpl.intensity * brdf(m, gp.normal, gp.wo, wi) * geometry
+    }
+
+    /// [`unshadowed`] of this point.
+    #[inline]
+    pub fn unshadowed(&self, vpl: &Vpl, d_min2: f32) -> Vec3 {
+        let (wi, d2) = direction_to(self.position, vpl);
+        if d2 == Some(0.0) {
+            // A VPL exactly at the gather point has no direction: it contributes nothing.
+            return Vec3::ZERO;
+        }
+        let cos_theta_i = self.normal.dot(wi);
+        if cos_theta_i <= 0.0 {
+            return Vec3::ZERO;
+        }
+        let geometry = match (vpl.kind, d2) {
+            (VplKind::Oriented, Some(d2)) => {
+                let cos_theta_j = -vpl.normal.dot(wi);
+                if cos_theta_j <= 0.0 {
+                    return Vec3::ZERO;
+                }
+                cos_theta_i * cos_theta_j / d2.max(d_min2)
+            }
+            (VplKind::Omni, Some(d2)) => cos_theta_i / d2.max(d_min2),
+            _ => cos_theta_i,
+        };
+        vpl.intensity * self.bsdf.eval(wi) * geometry
+    }
 }
 
 /// The shadow ray from gather point `gp` to `vpl`: from the gather point's offset origin to the
@@ -197,7 +252,11 @@ pub fn row<'a>(
     vpls: &'a [Vpl],
     d_min2: f32,
 ) -> impl Iterator<Item = (Vec3, Ray)> + 'a {
-    vpls.iter().filter_map(move |v| entry(gp, m, v, d_min2))
+    let point = ShadingPoint::new(gp, m);
+    vpls.iter().filter_map(move |v| {
+        let u = point.unshadowed(v, d_min2);
+        (u.max_element() > 0.0).then(|| (u, shadow_ray(gp, v)))
+    })
 }
 
 #[cfg(test)]

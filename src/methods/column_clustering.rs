@@ -42,7 +42,7 @@ use super::Context;
 use crate::accel::{Ray, Tracer};
 use crate::gather::GatherPoint;
 use crate::rng::Rng;
-use crate::shading::{shadow_ray, unshadowed};
+use crate::shading::{ShadingPoint, shadow_ray};
 use crate::vpl::Vpl;
 
 /// Shadow rays are handed to the tracer in batches of at least this many (bar the last).
@@ -135,8 +135,9 @@ impl Columns {
                 let mut per_row = vec![0u64; rows.len()];
                 let mut pending = Pending::<(usize, Vec3)>::new();
                 for (i, gp) in rows.iter().enumerate() {
+                    let point = ShadingPoint::new(gp, materials[i]);
                     for (k, v) in vpls.iter().enumerate() {
-                        let u = unshadowed(gp, materials[i], v, d_min2);
+                        let u = point.unshadowed(v, d_min2);
                         if u.max_element() > 0.0 {
                             pending.push(shadow_ray(gp, v), (k * dim + 3 * i, u));
                             per_row[i] += 1;
@@ -774,9 +775,9 @@ pub fn shade(ctx: &Context, points: &[u32], reps: &[(Vpl, f32)]) -> (Vec<Vec3>, 
     let mut pending = Pending::<(usize, DVec3)>::new();
     for (i, &g) in points.iter().enumerate() {
         let gp = &ctx.gather.points[g as usize];
-        let m = &ctx.scene.materials[gp.material as usize];
+        let point = ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize]);
         for (v, w) in reps {
-            let u = unshadowed(gp, m, v, ctx.shading.d_min2);
+            let u = point.unshadowed(v, ctx.shading.d_min2);
             if u.max_element() > 0.0 {
                 pending.push(shadow_ray(gp, v), (i, u.as_dvec3() * *w as f64));
                 rays[i] += 1;

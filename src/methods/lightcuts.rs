@@ -28,8 +28,7 @@ use crate::error::Result;
 use crate::gather::GatherPoint;
 use crate::light_tree::LightTree;
 use crate::light_tree::bounds::Receiver;
-use crate::scene::Material;
-use crate::shading::{shadow_ray, unshadowed};
+use crate::shading::{ShadingPoint, shadow_ray};
 use crate::stats::Phase;
 
 /// The Lightcuts gather.
@@ -51,7 +50,7 @@ pub(crate) struct CutPoint<'a> {
     ctx: &'a Context<'a>,
     tree: &'a LightTree,
     gp: &'a GatherPoint,
-    m: &'a Material,
+    shading: ShadingPoint,
     receiver: Receiver,
 }
 
@@ -63,7 +62,7 @@ impl<'a> CutPoint<'a> {
             ctx,
             tree,
             gp,
-            m,
+            shading: ShadingPoint::new(gp, m),
             receiver: Receiver::new(gp, m),
         }
     }
@@ -90,7 +89,7 @@ impl<'a> CutPoint<'a> {
         let ctx = self.ctx;
         let node = self.tree.node(id);
         let rep = node.representative(ctx.vpls);
-        let u = unshadowed(self.gp, self.m, &rep, ctx.shading.d_min2);
+        let u = self.shading.unshadowed(&rep, ctx.shading.d_min2);
         let visible = if u.max_element() <= 0.0 {
             false
         } else if let Some((_, v)) = inherited.filter(|&(vpl, _)| vpl == node.rep) {

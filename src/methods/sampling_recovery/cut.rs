@@ -23,7 +23,7 @@ use crate::gather::GatherPoint;
 use crate::light_tree::{LightTree, NONE};
 use crate::methods::refine::{Ranked, Refinement, refine};
 use crate::scene::Scene;
-use crate::shading::unshadowed;
+use crate::shading::ShadingPoint;
 use crate::vpl::Vpl;
 
 /// A slice's cut: its columns in tree order and each one's neighbourhood N(j).
@@ -157,13 +157,13 @@ impl Borrowed<'_> {
                 .probes
                 .iter()
                 .map(|p| {
-                    let m = &inputs.scene.materials[p.material as usize];
+                    let point = ShadingPoint::new(p, &inputs.scene.materials[p.material as usize]);
                     reps.iter().fold(Vec3::ZERO, |acc, &r| {
                         let rep = Vpl {
                             intensity: Vec3::ONE,
                             ..inputs.vpls[r as usize]
                         };
-                        acc.max(unshadowed(p, m, &rep, inputs.d_min2))
+                        acc.max(point.unshadowed(&rep, inputs.d_min2))
                     })
                 })
                 .collect();

@@ -8,7 +8,7 @@ use glam::Vec3;
 use crate::accel::Tracer;
 use crate::color::luminance;
 use crate::gather::GatherPoint;
-use crate::shading::{shadow_ray, unshadowed};
+use crate::shading::{ShadingPoint, shadow_ray};
 use crate::vpl::Vpl;
 
 /// What is known of an entry's visibility: one byte, the traced states 0b10 and 0b11 (the
@@ -101,16 +101,13 @@ impl<'a> Reduced<'a> {
             .iter()
             .map(|&id| tree.node(id).representative(vpls))
             .collect();
+        let receivers: Vec<ShadingPoint> = points
+            .iter()
+            .map(|p| ShadingPoint::new(p, &scene.materials[p.material as usize]))
+            .collect();
         let mut u_rgb = Vec::with_capacity(m * n);
         for c in &columns {
-            for p in &points {
-                u_rgb.push(unshadowed(
-                    p,
-                    &scene.materials[p.material as usize],
-                    c,
-                    d_min2,
-                ));
-            }
+            u_rgb.extend(receivers.iter().map(|r| r.unshadowed(c, d_min2)));
         }
         let u: Vec<f32> = u_rgb.iter().map(|&c| luminance(c)).collect();
         let state = u
