@@ -2,8 +2,9 @@
 //!
 //! `U_ij = I_j · f_r(x_i, ω_o, ω_ij) · cos θ_i · cos θ_j / max(d_ij², d_min²)` is the
 //! unshadowed contribution of VPL j to gather point i (methods.md §0); `A_ij = V_ij · U_ij`.
-//! Methods differ only in which `V_ij` they trace, so they must all call [`unshadowed`] and
-//! build their shadow rays with [`shadow_ray`].
+//! Methods differ only in which `V_ij` they trace, so they must all call [`unshadowed`] (or
+//! [`ShadingPoint::unshadowed`], the same function with the gather point's BRDF prepared once
+//! for many VPLs) and build their shadow rays with [`shadow_ray`].
 //!
 //! BRDF: `f_r = k_d / π + k_s · (n + 2) / 2π · max(0, ω_r · ω_i)ⁿ`, with ω_r the mirror
 //! direction of ω_o (the normalised Phong lobe of Lafortune & Willems 1994).
