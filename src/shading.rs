@@ -242,7 +242,13 @@ pub fn shadow_ray(gp: &GatherPoint, vpl: &Vpl) -> Ray {
 /// brute force, the cross-check and the tracer benchmark use.
 #[inline]
 pub fn entry(gp: &GatherPoint, m: &Material, vpl: &Vpl, d_min2: f32) -> Option<(Vec3, Ray)> {
-    let u = unshadowed(gp, m, vpl, d_min2);
+    entry_at(&ShadingPoint::new(gp, m), gp, vpl, d_min2)
+}
+
+/// [`entry`] at `point`, gather point `gp` with its BRDF prepared.
+#[inline]
+fn entry_at(point: &ShadingPoint, gp: &GatherPoint, vpl: &Vpl, d_min2: f32) -> Option<(Vec3, Ray)> {
+    let u = point.unshadowed(vpl, d_min2);
     (u.max_element() > 0.0).then(|| (u, shadow_ray(gp, vpl)))
 }
 
@@ -254,10 +260,8 @@ pub fn row<'a>(
     d_min2: f32,
 ) -> impl Iterator<Item = (Vec3, Ray)> + 'a {
     let point = ShadingPoint::new(gp, m);
-    vpls.iter().filter_map(move |v| {
-        let u = point.unshadowed(v, d_min2);
-        (u.max_element() > 0.0).then(|| (u, shadow_ray(gp, v)))
-    })
+    vpls.iter()
+        .filter_map(move |v| entry_at(&point, gp, v, d_min2))
 }
 
 #[cfg(test)]
