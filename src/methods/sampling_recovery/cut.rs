@@ -11,6 +11,17 @@
 //! [choice] The walk for N(j) goes at most `max_walk` nodes each way, so a split changes Γ only
 //! for nodes within that many list positions, which are the ones recomputed; colour is kept per
 //! channel until the luminance of `I_j ⊙ F_k(x)`.
+//!
+//! [choice] With the per-row refinement on (step 9), the cut of Eq. 2 is then refined by the
+//! splits that refinement would make at the probe rows ([`split_for_rows`]): a node whose
+//! Lightcuts bound at some probe exceeds ε_row × the probe's unshadowed sum over the cut is
+//! split, and its children tested the same way. A node that most of a slice's rows split costs
+//! each of them two node evaluations with a shadow ray each; as columns, its children are
+//! sampled and predicted like the others. On the many small lights at 128², 10k VPLs, α 0.01,
+//! ε_row 0.02, most of the rows' splits had been of nodes that 256 or more of the slice's
+//! rows split (per slice, e.g. 25 481 of 39 674 splits, in slices of 864 rows and 229 columns).
+//! The nodes so split form the cut's families, the columns that stand for one node of Eq. 2's
+//! cut; the refinement checks a row's guessed entries by their family's guessed U.
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap, HashSet};
@@ -20,6 +31,7 @@ use glam::Vec3;
 
 use crate::color::luminance;
 use crate::gather::GatherPoint;
+use crate::light_tree::bounds::Receiver;
 use crate::light_tree::{LightTree, NONE};
 use crate::methods::refine::{Ranked, Refinement, refine};
 use crate::scene::Scene;
@@ -33,6 +45,9 @@ pub struct SliceCut {
     pub nodes: Vec<u32>,
     /// N(j) of each column as an inclusive range of column indices.
     pub nearby: Vec<(u32, u32)>,
+    /// The columns as ranges `lo..hi` covering them in order: the descendants of one node of
+    /// Eq. 2's cut split by [`split_for_rows`] (one column where it was not split).
+    pub families: Vec<(u32, u32)>,
 }
 
 /// Eq. 1, one way: of the nodes met walking away from j (their intensities `passed`, nearest
@@ -83,6 +98,9 @@ pub struct CutInputs<'a> {
     pub initial_cut: usize,
     /// Levels below a node whose representatives also stand for it in F_k.
     pub sub_depth: usize,
+    /// ε_row of the rows' refinement, whose splits the probes bring into the cut
+    /// ([`split_for_rows`]); `None` (no refinement) leaves the cut of Eq. 2.
+    pub row_epsilon: Option<f32>,
 }
 
 /// The doubly linked cut list, with Γ per slot.
@@ -385,6 +403,96 @@ impl Refinement for ByGamma<'_> {
     }
 }
 
+/// [choice] The cut `nodes` refined for the rows' own refinement (step 9, ε_row = `epsilon`):
+/// every node that some probe row would split there, its Lightcuts bound at the probe above
+/// ε_row × the probe's estimate (the unshadowed sum over `nodes`, so an upper bound of its
+/// radiance and the bar a little high), is split, and so are its children by the same test,
+/// the largest ratio of bound to bar first, up to the cut cap. Returns the cut, in tree order,
+/// and its families: the column ranges that replace each of `nodes`.
+///
+/// A node that many rows of the slice split cost each of them a split (two node evaluations,
+/// a shadow ray each) and is cheaper as columns, whose visibility is sampled and predicted:
+/// on the many small lights at 128², 10k VPLs, α 0.01, ε_row 0.02, most of the rows' splits
+/// were of nodes that 256 or more of the slice's rows split.
+fn split_for_rows(
+    inputs: &CutInputs,
+    nodes: Vec<u32>,
+    epsilon: f32,
+) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let tree = inputs.tree;
+    let d_min2 = inputs.d_min2;
+    // Each probe with the bar of its refinement; a probe that nothing lights splits nothing.
+    let probes: Vec<(Receiver, f32)> = inputs
+        .probes
+        .iter()
+        .filter_map(|p| {
+            let m = &inputs.scene.materials[p.material as usize];
+            let point = ShadingPoint::new(p, m);
+            let total: Vec3 = nodes
+                .iter()
+                .map(|&id| point.unshadowed(&tree.node(id).representative(inputs.vpls), d_min2))
+                .sum();
+            let bar = epsilon * luminance(total);
+            (bar > 0.0).then(|| (Receiver::new(p, m), bar))
+        })
+        .collect();
+    // The largest ratio of a node's bound to a probe's bar: above 1, some probe splits it.
+    let ratio = |id: u32| {
+        let node = tree.node(id);
+        if node.is_leaf() {
+            return 0.0;
+        }
+        probes
+            .iter()
+            .map(|(r, bar)| r.bound(node, d_min2) / bar)
+            .fold(0.0f32, f32::max)
+    };
+    let mut heap: BinaryHeap<Ranked<Reverse<u32>, ()>> = BinaryHeap::new();
+    let consider = |heap: &mut BinaryHeap<_>, id: u32| {
+        let key = ratio(id);
+        if key > 1.0 {
+            heap.push(Ranked {
+                key,
+                id: Reverse(id),
+                item: (),
+            });
+        }
+    };
+    for &id in &nodes {
+        consider(&mut heap, id);
+    }
+    let mut split = HashSet::new();
+    let mut size = nodes.len();
+    while size < inputs.max_cut {
+        let Some(top) = heap.pop() else { break };
+        let id = top.id.0;
+        split.insert(id);
+        size += 1;
+        for child in tree.node(id).children {
+            consider(&mut heap, child);
+        }
+    }
+    // Each node replaced by its descendants where split, in tree order.
+    let mut out = Vec::with_capacity(size);
+    let mut families = Vec::with_capacity(nodes.len());
+    let mut stack = Vec::new();
+    for id in nodes {
+        let lo = out.len() as u32;
+        stack.push(id);
+        while let Some(id) = stack.pop() {
+            if split.contains(&id) {
+                let [a, b] = tree.node(id).children;
+                stack.push(b);
+                stack.push(a);
+            } else {
+                out.push(id);
+            }
+        }
+        families.push((lo, out.len() as u32));
+    }
+    (out, families)
+}
+
 /// The cut of a slice.
 pub fn cut(inputs: &CutInputs) -> SliceCut {
     let tree = inputs.tree;
@@ -423,7 +531,7 @@ pub fn cut(inputs: &CutInputs) -> SliceCut {
     refine(&mut by_gamma, &mut heap, inputs.max_cut);
     let list = by_gamma.list;
     // The list in order, and N(j) as column ranges.
-    let mut nodes = Vec::with_capacity(list.node.len());
+    let mut nodes: Vec<u32> = Vec::with_capacity(list.node.len());
     let mut slot = 0u32;
     while list.prev[slot as usize] != NONE {
         slot = list.prev[slot as usize];
@@ -435,6 +543,14 @@ pub fn cut(inputs: &CutInputs) -> SliceCut {
             n => slot = n,
         }
     }
+    let families = match inputs.row_epsilon {
+        Some(epsilon) => {
+            let (split, families) = split_for_rows(inputs, nodes, epsilon);
+            nodes = split;
+            families
+        }
+        None => (0..nodes.len() as u32).map(|j| (j, j + 1)).collect(),
+    };
     let lum: Vec<f32> = nodes.iter().map(|&n| tree.node(n).lum()).collect();
     let nearby = (0..nodes.len())
         .map(|j| {
@@ -442,12 +558,169 @@ pub fn cut(inputs: &CutInputs) -> SliceCut {
             ((j - l) as u32, (j + r) as u32)
         })
         .collect();
-    SliceCut { nodes, nearby }
+    SliceCut {
+        nodes,
+        nearby,
+        families,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::light_tree::Builder;
+    use crate::light_tree::bounds::tests::coloured_materials;
+    use crate::light_tree::tests::box_vpls;
+    use crate::rng::{Domain, Rng};
+    use crate::scene::{CameraSettings, Mesh, PointLight, SceneBuilder};
+    use crate::warp::sample_sphere;
+
+    /// A scene that only carries the diffuse and glossy materials of the bounds' tests.
+    fn two_materials() -> Scene {
+        let camera = CameraSettings {
+            position: Vec3::new(0.5, 0.5, 5.0),
+            target: Vec3::splat(0.5),
+            up: Vec3::Y,
+            fov_y_deg: 30.0,
+            width: 4,
+            height: 4,
+        };
+        SceneBuilder::new("two-materials", camera)
+            .mesh(Mesh {
+                source: "two-materials".into(),
+                positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
+                triangles: vec![[0, 1, 2], [0, 1, 3]],
+                material_of: vec![0, 1],
+                materials: coloured_materials().to_vec(),
+            })
+            .point_light(PointLight {
+                position: Vec3::splat(0.5),
+                intensity: Vec3::ONE,
+            })
+            .build()
+            .unwrap()
+    }
+
+    /// Every node split for the probe rows is one a probe would split (bound above ε_row ×
+    /// its unshadowed total over the cut), every node left is one none would (short of the
+    /// cap), and each family is its node's lights, in tree order.
+    #[test]
+    fn the_cut_holds_the_splits_of_every_probe_row() {
+        let vpls = box_vpls(600, 4);
+        let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
+        let scene = two_materials();
+        let mut r = Rng::new(3, Domain::Method, 0);
+        let probes: Vec<GatherPoint> = (0..16)
+            .map(|i| {
+                let normal = sample_sphere(r.next_f32(), r.next_f32());
+                GatherPoint {
+                    position: Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 0.8 + 0.1,
+                    normal,
+                    wo: normal,
+                    material: i % 2,
+                    prim: 0,
+                    pixel: 0,
+                    weight: 1.0,
+                    offset: 0.0,
+                }
+            })
+            .collect();
+        let inputs = |max_cut| CutInputs {
+            scene: &scene,
+            tree: &tree,
+            vpls: &vpls,
+            probes: &probes,
+            d_min2: 0.01,
+            alpha: 0.01,
+            max_cut,
+            max_walk: 8,
+            initial_cut: 64,
+            sub_depth: 2,
+            row_epsilon: Some(0.2),
+        };
+        let nodes = initial_cut(&tree, 64);
+        let epsilon = 0.2;
+        let bars: Vec<f32> = probes
+            .iter()
+            .map(|p| {
+                let point = ShadingPoint::new(p, &scene.materials[p.material as usize]);
+                let total: Vec3 = nodes
+                    .iter()
+                    .map(|&id| point.unshadowed(&tree.node(id).representative(&vpls), 0.01))
+                    .sum();
+                epsilon * luminance(total)
+            })
+            .collect();
+        let wanted = |id: u32| {
+            let node = tree.node(id);
+            !node.is_leaf()
+                && probes.iter().zip(&bars).any(|(p, &bar)| {
+                    let m = &scene.materials[p.material as usize];
+                    bar > 0.0 && Receiver::new(p, m).bound(node, 0.01) > bar
+                })
+        };
+        let lights = |id: u32| {
+            let node = tree.node(id);
+            &tree.order[node.first as usize..(node.first + node.count) as usize]
+        };
+        let (out, families) = split_for_rows(&inputs(4096), nodes.clone(), epsilon);
+        assert!(
+            out.len() > nodes.len() + 20,
+            "{} of {}",
+            out.len(),
+            nodes.len()
+        );
+        assert_eq!(families.len(), nodes.len());
+        let mut end = 0;
+        for (&id, &(lo, hi)) in nodes.iter().zip(&families) {
+            assert_eq!(lo, end);
+            end = hi;
+            let family = &out[lo as usize..hi as usize];
+            let joined: Vec<u32> = family.iter().flat_map(|&c| lights(c).to_vec()).collect();
+            assert_eq!(joined, lights(id), "node {id}");
+            assert_eq!(family.len() > 1, wanted(id), "node {id}");
+        }
+        assert_eq!(end as usize, out.len());
+        for &id in &out {
+            assert!(!wanted(id), "node {id} is left whole");
+        }
+        // Every split node is wanted: each family is its node split down the wanted nodes.
+        let split = families.iter().filter(|(lo, hi)| hi - lo > 1).count();
+        assert!(
+            split > 0 && split < nodes.len(),
+            "{split} of {} split",
+            nodes.len()
+        );
+        let mut stack: Vec<u32> = nodes.clone();
+        let mut kept = Vec::new();
+        while let Some(id) = stack.pop() {
+            if wanted(id) {
+                stack.extend(tree.node(id).children);
+            } else {
+                kept.push(id);
+            }
+        }
+        kept.sort_unstable();
+        let mut sorted = out.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, kept);
+        // The cap holds, and the full cut takes the same columns.
+        let (capped, _) = split_for_rows(&inputs(nodes.len() + 5), nodes.clone(), epsilon);
+        assert_eq!(capped.len(), nodes.len() + 5);
+        let whole = cut(&CutInputs {
+            alpha: 1.0,
+            ..inputs(4096)
+        });
+        assert_eq!(whole.nodes, out);
+        assert_eq!(whole.families, families);
+        let plain = cut(&CutInputs {
+            alpha: 1.0,
+            row_epsilon: None,
+            ..inputs(4096)
+        });
+        assert_eq!(plain.nodes, nodes);
+        assert!(plain.families.iter().all(|&(lo, hi)| hi == lo + 1));
+    }
 
     #[test]
     fn nearby_sets_of_the_supplements_figure_1() {

@@ -53,15 +53,17 @@
 //! - so the separation is off by default (`--separation` runs it): at the scenes' own
 //!   settings it took 30 % of the method's time on the Cornell box, 29 % on glossy and 55 % on
 //!   corner-light (the others had no noisy slice) and was chosen on no slice;
-//! - [choice] step 9, the per-row refinement ([`refine_rows`]): each row starts from the slice's
-//!   cut with the matrix's estimates and splits, Lightcuts-style (the same bound, loop and node
-//!   evaluation as `methods/lightcuts.rs`), its nodes whose bound exceeds ε_row of its radiance,
-//!   and traces its guessed entries with U above that. With every entry traced the slice cut
-//!   alone left worst pixels of 3.2 (thicket), 0.74 (glossy), 0.98 (corner-light); at 128², 10k
-//!   VPLs, seed 1 the step brings the worst pixels of all six stress scenes and the Cornell box
-//!   within 2× Lightcuts' at ε = 2 % (README, "Artefacts per method and scene"), at 1.5–2.9×
-//!   Lightcuts' rays; ε_row = 2 % leaves the glossy floor at 0.22 and the Cornell box at
-//!   0.36. `--no-row-refinement` is its ablation switch (stats JSON);
+//! - [choice] step 9, the per-row refinement ([`refine_rows`]): each row starts from the
+//!   slice's cut with the matrix's estimates and splits, Lightcuts-style (the same bound, loop
+//!   and node evaluation as `methods/lightcuts.rs`), its nodes whose bound exceeds ε_row of its
+//!   radiance, and traces its guessed entries whose slice-cut node's guessed U is above that;
+//!   the slice cut already holds the splits its probe rows would make ([`cut`]). With every
+//!   entry traced the slice cut alone left worst pixels of 3.2 (thicket), 0.74 (glossy), 0.98
+//!   (corner-light); at 128², 10k VPLs, seed 1 the step brings the worst pixels of all six
+//!   stress scenes and the Cornell box within 2× Lightcuts' at ε = 2 % (README, "Artefacts per
+//!   method and scene"), at 1.5–2.9× Lightcuts' rays; ε_row = 2 % leaves the glossy floor at
+//!   0.22 and the Cornell box at 0.36. `--no-row-refinement` is its ablation switch (stats
+//!   JSON);
 //! - the flag: each column's validation batches (pooled over the rounds) estimate its error in
 //!   luminance; a slice is flagged when the sum over its columns exceeds
 //!   `slice_error_threshold` (2 %) of its radiance — the luminance-weighted mean relative error
@@ -345,6 +347,7 @@ impl SamplingRecovery {
             max_walk: p.max_walk,
             initial_cut: p.initial_cut,
             sub_depth: p.sub_depth,
+            row_epsilon: p.row_refinement.then_some(p.row_epsilon),
         });
         lap(&mut times, 0);
 
@@ -468,6 +471,7 @@ impl SamplingRecovery {
                 ctx,
                 tree,
                 &cut.nodes,
+                &cut.families,
                 &mut matrix,
                 &filled.guesses,
                 recovered,

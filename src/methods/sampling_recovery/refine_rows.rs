@@ -14,22 +14,26 @@
 //!
 //! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
 //! node's bound over the block's box of points, cone of normals and BRDF peak
-//! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks
-//! of 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
+//! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks of
+//! 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
 //! VPLs, defaults; blocks of 8, 10.8 M), found from a first pass over super-blocks of 64 rows
-//! ([`block_bounds`]). First, though, the guessed entries whose U exceeds
-//! ε_row × their row's total are traced, found column by column and traced in one batch
-//! ([`verify`]). Then a row whose largest loose bound is within ε_row of its total (the
+//! ([`block_bounds`]). First, though, the guessed entries are traced whose family's guessed U
+//! (the columns that stand for one node of Eq. 2's cut, see [`SliceCut`](super::cut::SliceCut))
+//! exceeds ε_row × their row's total, found column by column and traced in one batch
+//! ([`verify`]): checked by their own U alone, the columns that the cut split for the probe
+//! rows left worst pixels of 0.29 and 0.54 on the many small lights (128², 10k VPLs, α 0.01,
+//! ε_row 0.02 and 0.03) where the family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone
+//! 0.13 and 0.15. Then a row whose largest loose bound is within ε_row of its total (the
 //! shading's sum, corrected for those rays) is left as it is. Otherwise the nodes whose loose
-//! bound is above ε_row × the total get their own bound at the row, and a row none of whose
-//! own bounds is above it is left too. The others start their cut from these keys: the nodes
-//! above the threshold in the heap, the others held out of it with the rest of the row's total
+//! bound is above ε_row × the total get their own bound at the row, and a row none of whose own
+//! bounds is above it is left too. The others start their cut from these keys: the nodes above
+//! the threshold in the heap, the others held out of it with the rest of the row's total
 //! ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are
 //! read only if the total falls far enough for one of them to be split), and a loose key left
 //! is tightened only when it is the largest ([`BoundedCut::refine_deferred`]), so that the
 //! splits are those of the exact bounds. Copying every refined row's entries into row order
-//! instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3;
-//! this way, 0.20 of 1.17 s (three interleaved runs).
+//! instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this
+//! way, 0.20 of 1.17 s (three interleaved runs).
 
 use glam::{DVec3, Vec3};
 
@@ -130,33 +134,59 @@ fn block_bounds(
     out
 }
 
-/// Trace the guessed entries of `matrix` whose U exceeds ε_row × their row's total (a guessed
-/// visibility is a cluster's error too: up to its whole U), and correct the rows' radiance;
-/// returns the rays. Found column by column and traced in one batch; each row's corrections
+/// The guessed entries of `matrix` to check, column by column: those whose family's guessed
+/// U at their row (the sum over the family's columns, `families` being column ranges, see
+/// [`SliceCut`](super::cut::SliceCut)) exceeds the row's bar. A family stands for one node of
+/// Eq. 2's cut, whose entry would have been checked by its own U: the guessed visibilities of
+/// its columns are that node's error too.
+fn to_check(matrix: &Reduced, families: &[(u32, u32)], bars: &[f32]) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    let mut sums = vec![0.0f32; matrix.m];
+    for &(lo, hi) in families {
+        let columns = lo as usize..hi as usize;
+        sums.fill(0.0);
+        for j in columns.clone() {
+            let at = matrix.at(0, j);
+            let (state, u) = (&matrix.state[at..][..matrix.m], &matrix.u[at..][..matrix.m]);
+            for (i, sum) in sums.iter_mut().enumerate() {
+                if state[i] == Entry::Unknown {
+                    *sum += u[i];
+                }
+            }
+        }
+        for j in columns {
+            let state = matrix.column_states(j);
+            for (i, bar) in bars.iter().enumerate() {
+                if state[i] == Entry::Unknown && sums[i] > *bar {
+                    out.push((i as u32, j as u32));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Trace the guessed entries of `matrix` whose family's guessed U exceeds ε_row × their row's
+/// total ([`to_check`]: a guessed visibility is a cluster's error too, up to its whole U), and
+/// correct the rows' radiance; returns the rays. Traced in one batch; each row's corrections
 /// are added in column order.
 fn verify(
     matrix: &mut Reduced,
     guesses: &Guesses,
     recovery: Option<&Separated>,
+    families: &[(u32, u32)],
     epsilon: f32,
     radiance: &mut [Vec3],
 ) -> u64 {
     let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
     // (row, column, the guessed visibility).
-    let mut check: Vec<(u32, u32, f64)> = Vec::new();
-    for j in 0..matrix.n {
-        let at = matrix.at(0, j);
-        let (state, u) = (&matrix.state[at..][..matrix.m], &matrix.u[at..][..matrix.m]);
-        for (i, bar) in bars.iter().enumerate() {
-            if state[i] == Entry::Unknown && u[i] > *bar {
-                check.push((
-                    i as u32,
-                    j as u32,
-                    visibility(matrix, guesses, recovery, at + i),
-                ));
-            }
-        }
-    }
+    let mut check: Vec<(u32, u32, f64)> = to_check(matrix, families, &bars)
+        .into_iter()
+        .map(|(i, j)| {
+            let k = matrix.at(i as usize, j as usize);
+            (i, j, visibility(matrix, guesses, recovery, k))
+        })
+        .collect();
     check.sort_unstable_by_key(|&(i, j, _)| (i, j));
     let entries: Vec<(u32, u32)> = check.iter().map(|&(i, j, _)| (i, j)).collect();
     matrix.trace(&entries);
@@ -193,6 +223,7 @@ pub fn refine_rows(
     ctx: &Context,
     tree: &LightTree,
     nodes: &[u32],
+    families: &[(u32, u32)],
     matrix: &mut Reduced,
     guesses: &Guesses,
     recovery: Option<&Separated>,
@@ -217,7 +248,7 @@ pub fn refine_rows(
             .map(|k| by_id[k].1 as usize)
     };
     let n = matrix.n;
-    out.verify_rays = verify(matrix, guesses, recovery, epsilon, radiance);
+    out.verify_rays = verify(matrix, guesses, recovery, families, epsilon, radiance);
     let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
     let loose = block_bounds(
         &matrix.points,
@@ -340,6 +371,7 @@ pub fn refine_rows(
 
 #[cfg(test)]
 mod tests {
+    use super::super::matrix::tests::NoTracer;
     use super::*;
     use crate::light_tree::bounds::Receiver;
     use crate::light_tree::bounds::tests::coloured_materials;
@@ -434,5 +466,52 @@ mod tests {
             stood_in > 100 && own > 100,
             "{stood_in} stood in, {own} own"
         );
+    }
+
+    /// A guessed entry is checked when its family's guessed U at its row exceeds the row's
+    /// bar, though its own U may not; traced entries count for no family; a family of one
+    /// column is the entry's own U.
+    #[test]
+    fn guessed_entries_are_checked_by_their_familys_guessed_u() {
+        let tracer = NoTracer;
+        // Three rows; columns {0}, {1, 2, 3}, {4}.
+        let mut matrix = Reduced::blank(3, 5, &tracer);
+        let u = [
+            [0.6, 0.3, 0.3, 0.3, 0.2], // row 0
+            [0.2, 0.4, 0.4, 0.1, 1.5], // row 1
+            [1.2, 0.2, 0.2, 0.9, 0.1], // row 2
+        ];
+        for (i, row) in u.iter().enumerate() {
+            for (j, &x) in row.iter().enumerate() {
+                let k = matrix.at(i, j);
+                matrix.u[k] = x;
+            }
+        }
+        // Row 2's large entry of the family is traced: its guessed U is 0.4.
+        let k = matrix.at(2, 3);
+        matrix.state[k] = Entry::Visible;
+        let families = [(0, 1), (1, 4), (4, 5)];
+        let bars = [0.5, 0.5, 0.5];
+        let mut got = to_check(&matrix, &families, &bars);
+        got.sort_unstable();
+        // Row 0: 0.6 alone, and the family's 0.9; row 1: the family's 0.9 and 1.5 alone;
+        // row 2: 1.2 alone.
+        let want = vec![
+            (0, 0),
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (1, 1),
+            (1, 2),
+            (1, 3),
+            (1, 4),
+            (2, 0),
+        ];
+        assert_eq!(got, want);
+        // One family per column: each entry by its own U, as before families.
+        let singles: Vec<(u32, u32)> = (0..5).map(|j| (j, j + 1)).collect();
+        let mut got = to_check(&matrix, &singles, &bars);
+        got.sort_unstable();
+        assert_eq!(got, vec![(0, 0), (1, 4), (2, 0)]);
     }
 }
