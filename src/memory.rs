@@ -6,7 +6,7 @@
 //! holds at once. It is rough (allocator slack, rayon's per-thread buffers and the encoders'
 //! internal buffers are not itemised) but meant to be honest, checked against the peak
 //! resident memory (`VmHWM`) the stats JSON reports: the Cornell box at 2048² with one VPL
-//! (estimate 640 MiB, peak 619 MiB), at 16² with 1M VPLs and Lightcuts (294 MiB, 285 MiB),
+//! (estimate 640 MiB, peak 619 MiB), at 16² with 1M VPLs and Lightcuts (309 MiB, 312 MiB),
 //! the dragons on each back end (Embree 276 MiB, 249 MiB; obvhs 568 MiB, 516 MiB). 8192² at
 //! one sample is estimated at 10 GiB.
 //!

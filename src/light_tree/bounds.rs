@@ -10,7 +10,7 @@
 use glam::Vec3;
 
 use super::Node;
-use super::cone::{AxisFrame, Cone, max_cos_cone_box, max_cos_cone_cone};
+use super::cone::{AxisFrame, Cone, max_cos_cone_box, max_cos_cone_box_in, max_cos_cone_cone};
 use crate::color::luminance;
 use crate::gather::GatherPoint;
 use crate::scene::Material;
@@ -84,7 +84,7 @@ impl Receiver {
         }
         let cos_j = match node.kind {
             VplKind::Oriented => {
-                let c = max_cos_cone_box(&node.cone, -hi, -lo);
+                let c = max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo);
                 if c <= 0.0 {
                     return 0.0;
                 }
@@ -142,7 +142,7 @@ impl GatherCluster {
             return 0.0;
         }
         let cos_j = match node.kind {
-            VplKind::Oriented => max_cos_cone_box(&node.cone, -hi, -lo),
+            VplKind::Oriented => max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo),
             _ => 1.0,
         };
         let d2 = box_distance2(node.lo, node.hi, self.lo, self.hi).max(d_min2);

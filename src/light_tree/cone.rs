@@ -137,17 +137,67 @@ impl AxisFrame {
     /// [`max_cos_in_box`] of this axis.
     #[inline]
     pub fn max_cos_in_box(&self, lo: Vec3, hi: Vec3) -> f32 {
-        if lo.cmple(Vec3::ZERO).all() && hi.cmpge(Vec3::ZERO).all() {
-            return 1.0;
+        cos_in_frame(
+            [self.axis, self.t, self.b],
+            [self.abs_axis, self.abs_t, self.abs_b],
+            lo,
+            hi,
+        )
+    }
+}
+
+/// [`max_cos_in_box`] in the frame `(axis, t, b)` with its absolute values `abs`.
+#[inline(always)]
+fn cos_in_frame(
+    [axis, t, b]: [Vec3; 3],
+    [abs_axis, abs_t, abs_b]: [Vec3; 3],
+    lo: Vec3,
+    hi: Vec3,
+) -> f32 {
+    if lo.cmple(Vec3::ZERO).all() && hi.cmpge(Vec3::ZERO).all() {
+        return 1.0;
+    }
+    let (c, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    let z1 = c.dot(axis) + h.dot(abs_axis);
+    if z1 <= 0.0 {
+        return 0.0;
+    }
+    let dx = (c.dot(t).abs() - h.dot(abs_t)).max(0.0);
+    let dy = (c.dot(b).abs() - h.dot(abs_b)).max(0.0);
+    (z1 / (z1 * z1 + dx * dx + dy * dy).sqrt()).min(1.0)
+}
+
+/// What [`max_cos_cone_box`] derives from a cone with a division or a square root, prepared
+/// once for a cone bounded against many boxes (a light-tree node's): the factor `a` of its
+/// axis's frame (Duff et al. 2017, as glam's `any_orthonormal_pair`) and the sine of its
+/// half-angle. 8 bytes, where the frame itself would be 24.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ConeFrame {
+    a: f32,
+    sin_half: f32,
+}
+
+impl ConeFrame {
+    /// The frame of `cone`.
+    pub fn new(cone: &Cone) -> Self {
+        let z = cone.axis.z;
+        Self {
+            a: -1.0 / (z.signum() + z),
+            sin_half: (1.0 - cone.cos_half * cone.cos_half).max(0.0).sqrt(),
         }
-        let (c, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-        let z1 = c.dot(self.axis) + h.dot(self.abs_axis);
-        if z1 <= 0.0 {
-            return 0.0;
-        }
-        let dx = (c.dot(self.t).abs() - h.dot(self.abs_t)).max(0.0);
-        let dy = (c.dot(self.b).abs() - h.dot(self.abs_b)).max(0.0);
-        (z1 / (z1 * z1 + dx * dx + dy * dy).sqrt()).min(1.0)
+    }
+
+    /// The two unit vectors that make a frame with `axis` (the cone's): glam's
+    /// `axis.any_orthonormal_pair()`, the same operations in the same order, with `a` prepared.
+    #[inline(always)]
+    fn pair(&self, axis: Vec3) -> (Vec3, Vec3) {
+        let (x, y, a) = (axis.x, axis.y, self.a);
+        let sign = axis.z.signum();
+        let b = x * y * a;
+        (
+            Vec3::new(1.0 + sign * x * x * a, sign * b, -sign * x),
+            Vec3::new(b, sign + y * y * a, -y),
+        )
     }
 }
 
@@ -156,16 +206,28 @@ impl AxisFrame {
 /// expanded as `cos θ_min cos θ_cone + sin θ_min sin θ_cone` (no inverse trigonometry).
 #[inline]
 pub fn max_cos_cone_box(cone: &Cone, lo: Vec3, hi: Vec3) -> f32 {
+    max_cos_cone_box_in(cone, &ConeFrame::new(cone), lo, hi)
+}
+
+/// [`max_cos_cone_box`] with the cone's `frame` prepared ([`ConeFrame::new`] of `cone`): the
+/// same operations, so the same bound.
+#[inline]
+pub fn max_cos_cone_box_in(cone: &Cone, frame: &ConeFrame, lo: Vec3, hi: Vec3) -> f32 {
     if cone.is_sphere() {
         return 1.0;
     }
-    let cos_min = max_cos_in_box(cone.axis, lo, hi);
+    let (t, b) = frame.pair(cone.axis);
+    let cos_min = cos_in_frame(
+        [cone.axis, t, b],
+        [cone.axis.abs(), t.abs(), b.abs()],
+        lo,
+        hi,
+    );
     if cos_min >= cone.cos_half {
         return 1.0;
     }
     let sin_min = (1.0 - cos_min * cos_min).max(0.0).sqrt();
-    let sin_half = (1.0 - cone.cos_half * cone.cos_half).max(0.0).sqrt();
-    (cos_min * cone.cos_half + sin_min * sin_half).clamp(0.0, 1.0)
+    (cos_min * cone.cos_half + sin_min * frame.sin_half).clamp(0.0, 1.0)
 }
 
 /// An upper bound of `cos ∠(n, d)` for `n` in `a` and `d` in `b`, ≥ 0.
@@ -212,6 +274,68 @@ mod tests {
         let x = Cone::direction(Vec3::X);
         let u = Cone::union(x, Cone::direction(Vec3::Y));
         assert!((u.half_angle() - std::f32::consts::FRAC_PI_4).abs() < 1e-3);
+    }
+
+    /// The prepared frame gives the bound of [`max_cos_cone_box`] as it was written before
+    /// frames were prepared (each call making its own), bit for bit.
+    #[test]
+    fn a_prepared_frame_gives_the_same_bound() {
+        let before = |cone: &Cone, lo: Vec3, hi: Vec3| {
+            if cone.is_sphere() {
+                return 1.0;
+            }
+            let cos_min = max_cos_in_box(cone.axis, lo, hi);
+            if cos_min >= cone.cos_half {
+                return 1.0;
+            }
+            let sin_min = (1.0 - cos_min * cos_min).max(0.0).sqrt();
+            let sin_half = (1.0 - cone.cos_half * cone.cos_half).max(0.0).sqrt();
+            (cos_min * cone.cos_half + sin_min * sin_half).clamp(0.0, 1.0)
+        };
+        let mut r = Rng::new(4, Domain::Method, 0);
+        let mut inside = 0;
+        for k in 0..20000 {
+            let cone = Cone {
+                axis: random_dir(&mut r),
+                cos_half: if k % 50 == 0 {
+                    -1.0
+                } else {
+                    r.next_f32() * 2.0 - 1.0
+                },
+            };
+            let a = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 2.0 - 1.0;
+            let d = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 0.5;
+            let (lo, hi) = (a, a + d);
+            let want = before(&cone, lo, hi);
+            let got = max_cos_cone_box_in(&cone, &ConeFrame::new(&cone), lo, hi);
+            assert_eq!(got.to_bits(), want.to_bits(), "{cone:?} [{lo}, {hi}]");
+            assert_eq!(max_cos_cone_box(&cone, lo, hi).to_bits(), want.to_bits());
+            inside += (want < 1.0 && want > 0.0) as u32;
+        }
+        assert!(inside > 5000, "{inside}");
+        // The frame is glam's, bit for bit, at the poles and signed zeros too.
+        let mut axes = vec![
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::X,
+            -Vec3::Y,
+            Vec3::new(1.0, 0.0, -0.0),
+        ];
+        axes.extend((0..2000).map(|_| random_dir(&mut r)));
+        for axis in axes {
+            let cone = Cone {
+                axis,
+                cos_half: 0.5,
+            };
+            let (t, b) = ConeFrame::new(&cone).pair(axis);
+            let (gt, gb) = axis.any_orthonormal_pair();
+            for (x, y) in t.to_array().into_iter().zip(gt.to_array()) {
+                assert_eq!(x.to_bits(), y.to_bits(), "{axis}");
+            }
+            for (x, y) in b.to_array().into_iter().zip(gb.to_array()) {
+                assert_eq!(x.to_bits(), y.to_bits(), "{axis}");
+            }
+        }
     }
 
     #[test]

@@ -24,6 +24,7 @@ mod top_down;
 use glam::Vec3;
 
 pub use cone::Cone;
+use cone::ConeFrame;
 
 use crate::color::luminance;
 use crate::rng::{Domain, Rng};
@@ -44,6 +45,8 @@ pub struct Node {
     /// Bounding cone of their normals (oriented), directions to the light (directional), or
     /// the sphere (omni).
     pub cone: Cone,
+    /// The cone's frame, for its bounds against many boxes.
+    pub frame: ConeFrame,
     /// The kind of every VPL below.
     pub kind: VplKind,
     /// The representative VPL (index into the VPL array).
@@ -200,6 +203,7 @@ impl LightTree {
                 lo: Vec3::INFINITY,
                 hi: Vec3::NEG_INFINITY,
                 cone: Cone::SPHERE,
+                frame: ConeFrame::default(),
                 kind: VplKind::Oriented,
                 rep: NONE,
                 children: [NONE; 2],
@@ -215,6 +219,7 @@ impl LightTree {
                     lo: v.position,
                     hi: v.position,
                     cone: leaf_cone(v),
+                    frame: ConeFrame::new(&leaf_cone(v)),
                     kind: v.kind,
                     rep: b,
                     count: 1,
@@ -238,6 +243,7 @@ impl LightTree {
             n.lo = na.lo.min(nb.lo);
             n.hi = na.hi.max(nb.hi);
             n.cone = Cone::union(na.cone, nb.cone);
+            n.frame = ConeFrame::new(&n.cone);
             n.kind = na.kind;
             n.first = na.first;
             n.count = na.count + nb.count;
@@ -295,6 +301,9 @@ impl LightTree {
         }
         let mut next_leaf = 0u32;
         for (id, n) in self.nodes.iter().enumerate() {
+            if n.frame != ConeFrame::new(&n.cone) {
+                return Err(format!("node {id}: its cone's frame is not its cone's"));
+            }
             let in_range =
                 |v: u32| self.order[n.first as usize..(n.first + n.count) as usize].contains(&v);
             if !in_range(n.rep) {
