@@ -285,7 +285,6 @@ pub fn initial_cut(tree: &LightTree, size: usize) -> Vec<u32> {
             item: (),
         }
     }
-    let mut cut: Vec<u32> = tree.roots.clone();
     let mut heap: BinaryHeap<_> = tree
         .roots
         .iter()
@@ -295,23 +294,38 @@ pub fn initial_cut(tree: &LightTree, size: usize) -> Vec<u32> {
     let mut brightest = Brightest {
         tree,
         split: HashSet::new(),
-        count: cut.len(),
+        count: tree.roots.len(),
     };
     refine(&mut brightest, &mut heap, size);
-    let (split, count) = (brightest.split, brightest.count);
-    // Expand the split nodes, keeping tree order.
-    let mut out = Vec::with_capacity(count);
-    let mut stack: Vec<u32> = cut.drain(..).rev().collect();
-    while let Some(id) = stack.pop() {
-        if split.contains(&id) {
-            let [a, b] = tree.node(id).children;
-            stack.push(b);
-            stack.push(a);
-        } else {
-            out.push(id);
+    expand(tree, &tree.roots, &brightest.split, brightest.count).0
+}
+
+/// The cut `nodes` with every node of `split` replaced by its children, recursively, in tree
+/// order (`size` nodes in all), and each node's range of the result, its family.
+fn expand(
+    tree: &LightTree,
+    nodes: &[u32],
+    split: &HashSet<u32>,
+    size: usize,
+) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let mut out = Vec::with_capacity(size);
+    let mut families = Vec::with_capacity(nodes.len());
+    let mut stack = Vec::new();
+    for &id in nodes {
+        let lo = out.len() as u32;
+        stack.push(id);
+        while let Some(id) = stack.pop() {
+            if split.contains(&id) {
+                let [a, b] = tree.node(id).children;
+                stack.push(b);
+                stack.push(a);
+            } else {
+                out.push(id);
+            }
         }
+        families.push((lo, out.len() as u32));
     }
-    out
+    (out, families)
 }
 
 /// The slice cut's refinement: entries are list slots keyed by Γ, with the slot's version
@@ -473,24 +487,7 @@ fn split_for_rows(
         }
     }
     // Each node replaced by its descendants where split, in tree order.
-    let mut out = Vec::with_capacity(size);
-    let mut families = Vec::with_capacity(nodes.len());
-    let mut stack = Vec::new();
-    for id in nodes {
-        let lo = out.len() as u32;
-        stack.push(id);
-        while let Some(id) = stack.pop() {
-            if split.contains(&id) {
-                let [a, b] = tree.node(id).children;
-                stack.push(b);
-                stack.push(a);
-            } else {
-                out.push(id);
-            }
-        }
-        families.push((lo, out.len() as u32));
-    }
-    (out, families)
+    expand(tree, &nodes, &split, size)
 }
 
 /// The cut of a slice.
