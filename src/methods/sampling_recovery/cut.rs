@@ -424,7 +424,7 @@ impl Refinement for ByGamma<'_> {
 /// the largest ratio of bound to bar first, up to the cut cap. Returns the cut, in tree order,
 /// and its families: the column ranges that replace each of `nodes`.
 ///
-/// A node that many rows of the slice split cost each of them a split (two node evaluations,
+/// A node that many rows of the slice split costs each of them a split (two node evaluations,
 /// a shadow ray each) and is cheaper as columns, whose visibility is sampled and predicted:
 /// on the many small lights at 128², 10k VPLs, α 0.01, ε_row 0.02, most of the rows' splits
 /// were of nodes that 256 or more of the slice's rows split.
