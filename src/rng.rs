@@ -93,6 +93,17 @@ impl Rng {
             items.swap(i, j);
         }
     }
+
+    /// Put a uniform random choice of `k` of `items` (all of them if there are fewer), in
+    /// random order, in its first `k` places: the first `k` steps of a forward Fisher–Yates,
+    /// `k` draws where a whole shuffle takes one per item.
+    pub fn choose_into_front<T>(&mut self, items: &mut [T], k: usize) {
+        let n = items.len();
+        for i in 0..k.min(n.saturating_sub(1)) {
+            let j = i + self.below((n - i) as u32) as usize;
+            items.swap(i, j);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -141,5 +152,35 @@ mod tests {
                 "{buckets:?}"
             );
         }
+    }
+
+    #[test]
+    fn the_chosen_front_is_uniform_and_loses_nothing() {
+        let mut r = Rng::new(5, Domain::Slice, 0);
+        let (n, k, trials) = (10usize, 3usize, 60_000usize);
+        // counts[item][place]: every item should reach every front place 1/n of the time.
+        let mut counts = [[0u32; 3]; 10];
+        for _ in 0..trials {
+            let mut items: Vec<usize> = (0..n).collect();
+            r.choose_into_front(&mut items, k);
+            let mut sorted = items.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..n).collect::<Vec<_>>());
+            for (place, &item) in items[..k].iter().enumerate() {
+                counts[item][place] += 1;
+            }
+        }
+        let expected = trials as f64 / n as f64;
+        for row in counts {
+            for c in row {
+                assert!((c as f64 - expected).abs() < 0.05 * expected, "{counts:?}");
+            }
+        }
+        // Fewer items than k, and none, are left whole.
+        let mut few = vec![7, 8];
+        r.choose_into_front(&mut few, 5);
+        few.sort_unstable();
+        assert_eq!(few, [7, 8]);
+        r.choose_into_front(&mut Vec::<u8>::new(), 2);
     }
 }

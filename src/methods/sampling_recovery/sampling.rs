@@ -112,7 +112,7 @@ pub fn sample<'a>(
         let mut guesses = Vec::new();
         for &j in &open {
             matrix.unknown_rows_into(j, &mut rows);
-            rng.shuffle(&mut rows);
+            rng.choose_into_front(&mut rows, params.validation_batch);
             rows.truncate(params.validation_batch);
             for &i in &rows {
                 let vote = predictor.vote_of(i as usize, j);
