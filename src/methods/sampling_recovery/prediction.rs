@@ -25,8 +25,10 @@ pub const NEIGHBOURS: usize = 24;
 
 /// Each row's nearest rows in the slice, nearest first, with their vote weights.
 pub struct RowNeighbours {
-    /// Per row, its neighbours and their weights 1 / (d + h).
-    lists: Vec<Vec<(u32, f32)>>,
+    /// Per row, its neighbours and their weights 1 / (d + h): `per_row` of them each, row
+    /// after row.
+    lists: Vec<(u32, f32)>,
+    per_row: usize,
     spacing: f32,
     /// For each row r, the rows that have r among their neighbours, as a bit mask over the
     /// rows stored from its first non-zero word: `masks[mask_at[r]..mask_at[r + 1]]` are
@@ -40,30 +42,39 @@ pub struct RowNeighbours {
 impl RowNeighbours {
     /// The neighbour lists of `keys`.
     pub fn new(keys: &[RowKey]) -> Self {
-        let mut lists = nearest_rows(keys, NEIGHBOURS);
-        let mut nearest: Vec<f32> = lists
-            .iter()
-            .filter_map(|l| l.first().map(|e| e.1))
-            .collect();
+        let (mut lists, per_row) = nearest_rows(keys, NEIGHBOURS);
+        let mut nearest: Vec<f32> = lists.iter().step_by(per_row.max(1)).map(|e| e.1).collect();
         nearest.sort_by(f32::total_cmp);
         let spacing = nearest
             .get(nearest.len() / 2)
             .copied()
             .unwrap_or(0.0)
             .max(1e-12);
-        for list in &mut lists {
-            for (_, d) in list.iter_mut() {
-                *d = 1.0 / (*d + spacing);
-            }
+        for (_, d) in lists.iter_mut() {
+            *d = 1.0 / (*d + spacing);
         }
-        let mut reverse: Vec<Vec<u32>> = vec![Vec::new(); lists.len()];
-        for (i, list) in lists.iter().enumerate() {
-            for &(r, _) in list {
-                reverse[r as usize].push(i as u32);
-            }
+        // The rows that have each row among their neighbours, in increasing order, row after
+        // row: `reverse[reverse_at[r]..reverse_at[r + 1]]` (one allocation, not one per row).
+        let m = keys.len();
+        let mut reverse_at = vec![0u32; m + 1];
+        for &(r, _) in &lists {
+            reverse_at[r as usize + 1] += 1;
+        }
+        for r in 0..m {
+            reverse_at[r + 1] += reverse_at[r];
+        }
+        let mut fill = reverse_at.clone();
+        let mut reverse = vec![0u32; lists.len()];
+        for (k, &(r, _)) in lists.iter().enumerate() {
+            let at = &mut fill[r as usize];
+            reverse[*at as usize] = (k / per_row.max(1)) as u32;
+            *at += 1;
         }
         let (mut mask_first, mut mask_at, mut masks) = (Vec::new(), vec![0u32], Vec::new());
-        for rows in &reverse {
+        for rows in reverse_at
+            .windows(2)
+            .map(|w| &reverse[w[0] as usize..w[1] as usize])
+        {
             let first = rows.iter().map(|&i| i as usize / 64).min().unwrap_or(0);
             let last = rows.iter().map(|&i| i as usize / 64).max().unwrap_or(0);
             let at = masks.len();
@@ -76,11 +87,17 @@ impl RowNeighbours {
         }
         Self {
             lists,
+            per_row,
             spacing,
             mask_first,
             mask_at,
             masks,
         }
+    }
+
+    /// Row i's neighbours, nearest first, with their weights.
+    fn of(&self, i: usize) -> &[(u32, f32)] {
+        &self.lists[i * self.per_row..(i + 1) * self.per_row]
     }
 
     /// The mask of the rows that have row r among their neighbours: its first word's index
@@ -111,7 +128,8 @@ fn parts(x: u64) -> (f32, u32) {
 }
 
 /// Each row's `k` nearest other rows, nearest first, with distances; ties go to the smaller
-/// index, so the lists are those of comparing every pair.
+/// index, so the lists are those of comparing every pair. Every row has the same number of
+/// them, min(k, rows − 1), returned with the lists laid row after row.
 ///
 /// A grid over the two axes of the largest spread, about four rows per cell: each row's
 /// candidates are taken ring by ring of cells around its own, until the distance from the
@@ -124,7 +142,7 @@ fn parts(x: u64) -> (f32, u32) {
 /// skipped. Inserting every closer candidate into a sorted list instead (62 insertions per
 /// row) left the neighbour lists 11 % of the samples of a render of the Cornell box at 128²,
 /// 4 spp, α 0.01, ε_row 0.3; this way, 7.4 %.
-fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
+fn nearest_rows(keys: &[RowKey], k: usize) -> (Vec<(u32, f32)>, usize) {
     let m = keys.len();
     let range = |d: usize| {
         keys.iter()
@@ -189,9 +207,9 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
     // The rows and their keys in cell order: a cell's candidates are read in one run.
     let rows: Vec<(u32, RowKey)> = order.iter().map(|&i| (i, keys[i as usize])).collect();
     let k = k.min(m.saturating_sub(1));
-    let mut lists = vec![Vec::new(); m];
+    let mut lists = Vec::with_capacity(m * k);
     if k == 0 {
-        return lists;
+        return (lists, 0);
     }
     // The least distance, on one of the grid's axes, from `v` to cell `g` of `n` along it (0
     // inside; the outer cells reach to infinity, as they hold what is clamped into them), less
@@ -284,15 +302,13 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> Vec<Vec<(u32, f32)>> {
             best.truncate(k);
         }
         best.sort_unstable();
-        lists[i] = best
-            .iter()
-            .map(|&x| {
-                let (d, r) = parts(x);
-                (r, d.sqrt())
-            })
-            .collect();
+        debug_assert_eq!(best.len(), k);
+        lists.extend(best.iter().map(|&x| {
+            let (d, r) = parts(x);
+            (r, d.sqrt())
+        }));
     }
-    lists
+    (lists, k)
 }
 
 /// Which entries of a matrix are traced, and which of those are visible, as bit sets by
@@ -503,7 +519,7 @@ impl<'a> Predictor<'a> {
         let (b, h) = (&self.bits, self.neighbours.spacing);
         // Along the column: traced rows among the nearest.
         let (mut sum, mut weight) = (0.0f32, 0.0f32);
-        for &(r, w) in &self.neighbours.lists[i] {
+        for &(r, w) in self.neighbours.of(i) {
             let (traced, visible) = b.at(r as usize, j);
             if traced {
                 weight += w;
@@ -932,7 +948,7 @@ mod tests {
         fn vote_by_scan(&self, matrix: &Reduced, i: usize, j: usize) -> Option<f32> {
             let h = self.neighbours.spacing;
             let (mut sum, mut weight) = (0.0f32, 0.0f32);
-            for &(r, _) in &self.neighbours.lists[i] {
+            for &(r, _) in self.neighbours.of(i) {
                 let e = matrix.state[matrix.at(r as usize, j)];
                 if e.is_sampled() {
                     let d = self.keys[i].distance2(&self.keys[r as usize]).sqrt();
@@ -990,7 +1006,7 @@ mod tests {
             };
             let column = matrix.column_states(j);
             let mut any_near = false;
-            for &(r, _) in &self.neighbours.lists[i] {
+            for &(r, _) in self.neighbours.of(i) {
                 let e = column[r as usize];
                 any_near |= e.is_sampled();
                 if !meet(e) {
@@ -1016,6 +1032,13 @@ mod tests {
             }
             seen
         }
+    }
+
+    /// Lists of one length laid row after row, and that length (0 without rows).
+    fn flat(lists: Vec<Vec<(u32, f32)>>) -> (Vec<(u32, f32)>, usize) {
+        let per_row = lists.first().map_or(0, Vec::len);
+        assert!(lists.iter().all(|l| l.len() == per_row));
+        (lists.concat(), per_row)
     }
 
     /// Every pair compared: the lists the grid search must reproduce.
@@ -1085,7 +1108,7 @@ mod tests {
             for k in [1, 5, NEIGHBOURS] {
                 assert_eq!(
                     nearest_rows(&keys, k),
-                    nearest_by_every_pair(&keys, k),
+                    flat(nearest_by_every_pair(&keys, k)),
                     "k = {k}"
                 );
             }
@@ -1116,7 +1139,7 @@ mod tests {
             for k in [1, 5, NEIGHBOURS, 400] {
                 assert_eq!(
                     nearest_rows(&keys, k),
-                    nearest_by_every_pair(&keys, k),
+                    flat(nearest_by_every_pair(&keys, k)),
                     "{m} rows, k = {k}, grid {grid}"
                 );
             }
