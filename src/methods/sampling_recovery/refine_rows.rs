@@ -148,11 +148,15 @@ fn to_check(matrix: &Reduced, families: &[(u32, u32)], bars: &[f32]) -> Vec<(u32
         for j in columns.clone() {
             let at = matrix.at(0, j);
             let (state, u) = (&matrix.state[at..][..matrix.m], &matrix.u[at..][..matrix.m]);
-            for (i, sum) in sums.iter_mut().enumerate() {
-                if state[i] == Entry::Unknown {
-                    *sum += u[i];
-                }
+            // A select, not a branch, so that the loop vectorises (U ≥ 0: adding 0 to the sum
+            // leaves it as it was).
+            for ((sum, &e), &u) in sums.iter_mut().zip(state).zip(u) {
+                *sum += if e == Entry::Unknown { u } else { 0.0 };
             }
+        }
+        // Most families have no row above its bar: their columns are not read again.
+        if !sums.iter().zip(bars).any(|(sum, bar)| sum > bar) {
+            continue;
         }
         for j in columns {
             let state = matrix.column_states(j);
