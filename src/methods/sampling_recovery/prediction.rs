@@ -55,20 +55,9 @@ impl RowNeighbours {
         }
         // The rows that have each row among their neighbours, in increasing order, row after
         // row: `reverse[reverse_at[r]..reverse_at[r + 1]]` (one allocation, not one per row).
-        let m = keys.len();
-        let mut reverse_at = vec![0u32; m + 1];
-        for &(r, _) in &lists {
-            reverse_at[r as usize + 1] += 1;
-        }
-        for r in 0..m {
-            reverse_at[r + 1] += reverse_at[r];
-        }
-        let mut fill = reverse_at.clone();
-        let mut reverse = vec![0u32; lists.len()];
-        for (k, &(r, _)) in lists.iter().enumerate() {
-            let at = &mut fill[r as usize];
-            reverse[*at as usize] = (k / per_row.max(1)) as u32;
-            *at += 1;
+        let (reverse_at, mut reverse) = bucket(lists.len(), keys.len(), |k| lists[k].0 as usize);
+        for k in &mut reverse {
+            *k /= per_row.max(1) as u32;
         }
         let (mut mask_first, mut mask_at, mut masks) = (Vec::new(), vec![0u32], Vec::new());
         for rows in reverse_at
@@ -106,6 +95,27 @@ impl RowNeighbours {
         let (a, b) = (self.mask_at[r] as usize, self.mask_at[r + 1] as usize);
         (self.mask_first[r] as usize, &self.masks[a..b])
     }
+}
+
+/// Items `0..count` grouped by `group` (each below `groups`), by a counting sort: `order`
+/// holds group 0's items, then group 1's…, each group's in increasing order, and group g's are
+/// `order[start[g]..start[g + 1]]`. Returns `(start, order)`.
+fn bucket(count: usize, groups: usize, group: impl Fn(usize) -> usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; groups + 1];
+    for i in 0..count {
+        start[group(i) + 1] += 1;
+    }
+    for g in 0..groups {
+        start[g + 1] += start[g];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0u32; count];
+    for i in 0..count {
+        let at = &mut fill[group(i)];
+        order[*at as usize] = i as u32;
+        *at += 1;
+    }
+    (start, order)
 }
 
 /// A candidate as one integer, ordered by distance (as `f32::total_cmp` orders it), then
@@ -189,21 +199,8 @@ fn nearest_rows(keys: &[RowKey], k: usize) -> (Vec<(u32, f32)>, usize) {
         )
     };
     // Rows by cell.
-    let mut start = vec![0u32; g0 * g1 + 1];
     let home: Vec<(usize, usize)> = keys.iter().map(cell).collect();
-    for &(x, y) in &home {
-        start[y * g0 + x + 1] += 1;
-    }
-    for c in 0..g0 * g1 {
-        start[c + 1] += start[c];
-    }
-    let mut fill = start.clone();
-    let mut order = vec![0u32; m];
-    for (i, &(x, y)) in home.iter().enumerate() {
-        let c = y * g0 + x;
-        order[fill[c] as usize] = i as u32;
-        fill[c] += 1;
-    }
+    let (start, order) = bucket(m, g0 * g1, |i| home[i].1 * g0 + home[i].0);
     // The rows and their keys in cell order: a cell's candidates are read in one run.
     let rows: Vec<(u32, RowKey)> = order.iter().map(|&i| (i, keys[i as usize])).collect();
     let k = k.min(m.saturating_sub(1));
