@@ -252,6 +252,12 @@ pub struct RecoveryParams {
     /// recorded with the parameters in the stats JSON.
     #[arg(long = "no-row-refinement", action = clap::ArgAction::SetFalse)]
     pub row_refinement: bool,
+    /// Whether, with several gather points per pixel, a pixel's points on one surface share a
+    /// row (their centroid, or the member nearest it, with their summed weight; see
+    /// `methods/sampling_recovery/merge.rs`). `--no-sample-merging` gives every gather point
+    /// its own row: an ablation switch, recorded with the parameters in the stats JSON.
+    #[arg(long = "no-sample-merging", action = clap::ArgAction::SetFalse)]
+    pub sample_merging: bool,
     /// Most adaptive sampling rounds (at least 1: the rounds are the method's validation, which
     /// the slice's flag and repair are measured from).
     #[arg(long, default_value_t = 4, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]

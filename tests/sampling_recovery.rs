@@ -326,3 +326,46 @@ fn row_refinement_bounds_the_worst_pixel() {
         );
     }
 }
+
+/// Rows that stand for a pixel's gather points on one surface (`merge.rs`): at 4 spp they cut
+/// the entries per pixel to under half, and keep the error under half of MDLC's (measured at
+/// 64², 2k VPLs: relative MSE 1.9e-6 merged, 5.9e-8 with a row per point, 7.7e-6 for MDLC;
+/// entries per pixel 954 against 3142).
+#[test]
+fn merged_pixel_samples_keep_the_error_below_mdlc_with_fewer_entries() {
+    let s = scene("cornell-box/cornell-box.toml", 64, 2_000);
+    let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+    let at_4spp = |method: MethodKind, sample_merging: bool| {
+        let mut settings = RenderSettings {
+            method,
+            spp: 4,
+            ..Default::default()
+        };
+        settings.recovery.sample_merging = sample_merging;
+        common::render(&s, tracer.as_ref(), &settings)
+    };
+    let brute = at_4spp(MethodKind::Brute, true);
+    let mdlc = at_4spp(MethodKind::MdLightcuts, true);
+    let merged = at_4spp(MethodKind::SamplingRecovery, true);
+    let apart = at_4spp(MethodKind::SamplingRecovery, false);
+    let error = |r: &Rendered| ImageError::between(&r.image, &brute.image, 0.04).relative_mse;
+    let entries = |r: &Rendered| r.stats.cut_size_per_pixel.unwrap().mean;
+    let (e_mdlc, e_merged, e_apart) = (error(&mdlc), error(&merged), error(&apart));
+    eprintln!(
+        "cornell box 64², 4 spp: relative MSE merged {e_merged:.3e} ({:.0} entries/pixel), apart {e_apart:.3e} ({:.0}), mdlc {e_mdlc:.3e}",
+        entries(&merged),
+        entries(&apart)
+    );
+    assert!(e_merged <= 0.5 * e_mdlc, "{e_merged} vs mdlc {e_mdlc}");
+    assert!(
+        e_apart < e_merged,
+        "merging costs some error: {e_apart} vs {e_merged}"
+    );
+    assert!(
+        entries(&merged) <= 0.5 * entries(&apart),
+        "{} vs {}",
+        entries(&merged),
+        entries(&apart)
+    );
+    assert!(merged.stats.shadow_rays_per_pixel.mean < apart.stats.shadow_rays_per_pixel.mean);
+}

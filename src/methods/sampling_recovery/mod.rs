@@ -12,8 +12,9 @@
 //! unshadowed values), [`sampling`] (§2.4), [`prediction`] (§2.5), [`rank`] (§2.6),
 //! [`separation`] (§2.7, supplement §2) with
 //! [`recovery`] (which slices are separated, and whether the recovery or the prediction shades
-//! them), [`shade`] (§2.8), and [`refine_rows`] (step 9, not in the paper).
-//! [`SamplingRecovery::slice`] is the list of the steps.
+//! them), [`shade`] (§2.8), and [`refine_rows`] (step 9, not in the paper); with several
+//! gather points per pixel, [`merge`] first makes one row of a pixel's points on one surface
+//! (not in the paper). [`SamplingRecovery::slice`] is the list of the steps.
 //!
 //! Parameters (with defaults, see [`RecoveryParams`]): α = 0.0015, slice size 1024, cut cap
 //! 4096, 16 probe rows, initial cut 64, ρ₀ = 8 %, validation batches of 32 rows, threshold 3 %
@@ -22,6 +23,13 @@
 //! splits per row.
 //!
 //! Deviations from the paper (each file lists its own):
+//! - [choice] with several gather points per pixel, a pixel's points on one surface are one
+//!   row ([`merge`]), as Multidimensional Lightcuts shades them by one representative: on the
+//!   Cornell box at 128², 8 spp, 10k VPLs, the defaults took 1.02 s for a relative MSE of
+//!   4.0e-7 against 5.93 s for 8.6e-8 with a row per point (1169 entries per pixel against
+//!   8139; 0.055 % of the pixels more than 20 % off against none), and the cheap settings'
+//!   frontier moved about 4× in time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in
+//!   0.83 s). `--no-sample-merging` is its ablation switch;
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
@@ -73,6 +81,7 @@
 
 pub mod cut;
 pub mod matrix;
+pub mod merge;
 pub mod prediction;
 pub mod rank;
 pub mod recovery;
@@ -249,6 +258,51 @@ impl Method for SamplingRecovery {
     }
 
     fn render(&self, ctx: &Context) -> Result<MethodOutput> {
+        // Rows that stand for several of a pixel's gather points ([`merge`]).
+        let merged = self
+            .params
+            .sample_merging
+            .then(|| merge::merge(ctx.gather))
+            .flatten();
+        let Some(merged) = merged else {
+            return self.render_rows(ctx);
+        };
+        let rows = Context {
+            gather: &merged.gather,
+            ..*ctx
+        };
+        let out = self.render_rows(&rows)?;
+        Ok(expand(out, &merged))
+    }
+}
+
+/// The output per gather point of a render of merged rows: each point sees its row's
+/// radiance; the rays and the cut are counted on the row's representative.
+fn expand(out: MethodOutput, merged: &merge::Merged) -> MethodOutput {
+    let n = merged.row_of.len();
+    let mut shadow_rays = vec![0; n];
+    let mut cut_size = vec![0; n];
+    for (r, &i) in merged.rep.iter().enumerate() {
+        shadow_rays[i as usize] = out.shadow_rays[r];
+        cut_size[i as usize] = out.cut_size[r];
+    }
+    let per_point = |v: &[Vec3]| merged.row_of.iter().map(|&r| v[r as usize]).collect();
+    MethodOutput {
+        radiance: per_point(&out.radiance),
+        shadow_rays,
+        cut_size,
+        point_labels: merged
+            .row_of
+            .iter()
+            .map(|&r| out.point_labels[r as usize])
+            .collect(),
+        ..out
+    }
+}
+
+impl SamplingRecovery {
+    /// Steps 1–9 for the rows of `ctx.gather`.
+    fn render_rows(&self, ctx: &Context) -> Result<MethodOutput> {
         let tree = ctx.tree()?;
         let start = Instant::now();
         let points = &ctx.gather.points;
@@ -304,9 +358,7 @@ impl Method for SamplingRecovery {
         out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
         Ok(out)
     }
-}
 
-impl SamplingRecovery {
     /// Steps 2–9 for one slice.
     fn slice(
         &self,
