@@ -123,6 +123,11 @@ struct EvaluateArgs {
     /// (at least 16).
     #[arg(long)]
     quick: bool,
+    /// Run only these of the suite's scenes (names as in its tables, comma-separated), such
+    /// as the one scene a change affects. The output folder [default:
+    /// out/evaluate/<suite>-<scene>-…] then holds only their runs and report.
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<String>,
     /// Ray tracing back end of every render.
     #[arg(long, default_value_t = Backend::default_available())]
     backend: Backend,
@@ -587,17 +592,21 @@ fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "suite".into());
     let out = args.out.unwrap_or_else(|| {
-        PathBuf::from("out/evaluate").join(if args.quick {
-            format!("{stem}-quick")
-        } else {
-            stem
-        })
+        let mut name = stem;
+        for scene in &args.scenes {
+            name = format!("{name}-{scene}");
+        }
+        if args.quick {
+            name.push_str("-quick");
+        }
+        PathBuf::from("out/evaluate").join(name)
     });
     let options = manylights::evaluate::Options {
         suite: args.suite,
         out: out.clone(),
         cache: args.cache,
         quick: args.quick,
+        scenes: args.scenes,
         backend: args.backend,
         progress: !args.quiet,
         max_memory: args.max_memory.unwrap_or_else(memory::default_limit),

@@ -25,6 +25,7 @@ fn options(suite: &Path, out: &Path) -> Options {
         out: out.to_path_buf(),
         cache: None,
         quick: false,
+        scenes: Vec::new(),
         backend: Backend::default_available(),
         progress: false,
         max_memory: manylights::memory::default_limit(),

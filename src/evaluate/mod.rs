@@ -112,6 +112,8 @@ pub struct Options {
     pub cache: Option<PathBuf>,
     /// Run the reduced suite ([`Suite::quick`]).
     pub quick: bool,
+    /// Run only these of the suite's scenes ([`Suite::only`]); all when empty.
+    pub scenes: Vec<String>,
     /// Back end of every render.
     pub backend: Backend,
     /// Show the progress bar and a line per run.
@@ -256,6 +258,9 @@ pub const TOP_FILES: [&str; 5] = [
 /// Run the suite of `options` and write its report. Returns what was measured.
 pub fn run(options: &Options) -> Result<Evaluation> {
     let mut suite = Suite::load(&options.suite)?;
+    if !options.scenes.is_empty() {
+        suite = suite.only(&options.scenes)?;
+    }
     if options.quick {
         suite = suite.quick(|s| file_settings(&s.path));
     }

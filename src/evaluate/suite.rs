@@ -399,6 +399,30 @@ impl Suite {
         self
     }
 
+    /// The suite cut to the scenes named in `names` (`--scenes`), in the suite's order. A
+    /// name the suite does not have is an error that lists the names it has.
+    pub fn only(mut self, names: &[String]) -> Result<Self> {
+        if let Some(unknown) = names
+            .iter()
+            .find(|n| !self.scenes.iter().any(|s| &s.name == *n))
+        {
+            let known: Vec<&str> = self.scenes.iter().map(|s| s.name.as_str()).collect();
+            return Err(Error::Param(format!(
+                "--scenes: {} has no scene '{unknown}' (its scenes: {})",
+                self.path.display(),
+                known.join(", ")
+            )));
+        }
+        let all = self.scenes.len();
+        self.scenes.retain(|s| names.contains(&s.name));
+        let kept: Vec<&str> = self.scenes.iter().map(|s| s.name.as_str()).collect();
+        self.notes.push(format!(
+            "--scenes: {} of the suite's {all} scenes",
+            kept.join(", ")
+        ));
+        Ok(self)
+    }
+
     /// The methods run on `scene`, in the suite's order.
     pub fn methods_of<'a>(
         &'a self,
@@ -460,6 +484,28 @@ mod tests {
         .unwrap();
         assert_eq!(s.methods.len(), 1);
         assert!(s.notes.iter().any(|n| n.contains("'no-such' skipped")));
+    }
+
+    #[test]
+    fn only_keeps_the_named_scenes_and_names_the_unknown() {
+        let text = "[[scene]]\npath = \"a.toml\"\n[[scene]]\npath = \"b.toml\"\n[[scene]]\npath = \"c.toml\"\n[[method]]\nname = \"lightcuts\"\nladder = [{}]\n";
+        let s = parse(text)
+            .unwrap()
+            .only(&["c".into(), "a".into()])
+            .unwrap();
+        let names: Vec<_> = s.scenes.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(names, ["a", "c"]);
+        assert!(
+            s.notes
+                .iter()
+                .any(|n| n == "--scenes: a, c of the suite's 3 scenes")
+        );
+        let e = parse(text)
+            .unwrap()
+            .only(&["d".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no scene 'd' (its scenes: a, b, c)"), "{e}");
     }
 
     #[test]
