@@ -181,7 +181,10 @@ pub struct RecoveryParams {
     /// Lightcuts' clustering error with our Γ; 0.04 and above gives blocky shadows.
     #[arg(long, default_value_t = 0.0015, value_parser = within::<f32>(Range::open(0.0, 1.0)))]
     pub alpha: f32,
-    /// Most gather points per slice.
+    /// Most rows per slice (a row is a gather point, or a pixel's points merged on one
+    /// surface). Smaller slices fit each slice's cut closer to its rows for more cut work per
+    /// row: at 128² with 10k VPLs 256 gave less error and fewer bad pixels in about the same
+    /// time; at 256² with 100k VPLs 1.65× the time for 1.5× less error (README).
     #[arg(long, default_value_t = 1024, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub slice_size: usize,
     /// Most columns of a slice's cut.
