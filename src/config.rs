@@ -184,7 +184,7 @@ pub struct RecoveryParams {
     /// Most rows per slice (a row is a gather point, or a pixel's points merged on one
     /// surface). Smaller slices fit each slice's cut closer to its rows for more cut work per
     /// row: at 128² with 10k VPLs 256 gave less error and fewer bad pixels in about the same
-    /// time; at 256² with 100k VPLs 1.65× the time for 1.5× less error (README).
+    /// time; at 256² with 100k VPLs about 1.5× the time for 1.5× less error (README).
     #[arg(long, default_value_t = 1024, value_parser = within::<usize>(Range::closed(1.0, 65536.0)))]
     pub slice_size: usize,
     /// Most columns of a slice's cut.
