@@ -24,8 +24,7 @@
 //! cut; the refinement checks a row's guessed entries by their family's guessed U.
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap, HashSet};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::collections::{BinaryHeap, HashSet};
 
 use glam::Vec3;
 
@@ -103,100 +102,99 @@ pub struct CutInputs<'a> {
     pub row_epsilon: Option<f32>,
 }
 
-/// The doubly linked cut list, with Γ per slot.
+/// The doubly linked cut list, with Γ per slot and what Γ reads of each slot's node.
 struct List {
     node: Vec<u32>,
     prev: Vec<u32>,
     next: Vec<u32>,
     gamma: Vec<f32>,
     version: Vec<u32>,
+    /// What Γ needs of each slot's node, kept with the slot: the light tree's nodes are large
+    /// and scattered in memory, and every split recomputes Γ for the slots within reach of it,
+    /// each walking up to `max_walk` slots each way. (The tree's nodes were read, and F_k
+    /// looked up in a hash map by node, 10–20 times per slot and split; the cut phase was a
+    /// third of the samples at 256², 100k VPLs, 256-row slices.)
+    held: Vec<Held>,
 }
 
-/// The hash of a node id for [`Borrowed`]'s cache: one multiplication (the constant of the
-/// Fx hash), where the standard SipHash, made to resist chosen keys, cost the cut more than
-/// its probes (ids here come from the tree, not from a user).
-#[derive(Clone, Copy, Default)]
-struct NodeHasher(u64);
-
-impl Hasher for NodeHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-
-    fn write_u32(&mut self, n: u32) {
-        self.write_u64(n as u64);
-    }
-
-    fn write_u64(&mut self, n: u64) {
-        self.0 = (self.0.rotate_left(5) ^ n).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-}
-
-/// F_k over the probe rows (RGB, unit intensity), cached per node.
-struct Borrowed<'a> {
-    inputs: &'a CutInputs<'a>,
-    cache: HashMap<u32, Probed, BuildHasherDefault<NodeHasher>>,
-}
-
-/// F_k at every probe, and its per-channel largest value over them.
-struct Probed {
+/// A slot's node as Γ reads it.
+struct Held {
+    /// The node's intensity, and its luminance (the walk of Eq. 1).
+    intensity: Vec3,
+    lum: f32,
+    leaf: bool,
+    /// F_k at every probe: the largest material × geometry term (RGB, per channel, unit
+    /// intensity) of the representatives of the node and of its descendants `sub_depth` levels
+    /// down.
     at: Box<[Vec3]>,
+    /// Its per-channel largest value over the probes.
     peak: Vec3,
 }
 
-impl Borrowed<'_> {
-    /// F_k at every probe: the largest material × geometry term (RGB, per channel) of the
-    /// representatives of `node` and of its descendants `sub_depth` levels down.
-    fn get(&mut self, node: u32) -> &Probed {
-        let inputs = self.inputs;
-        self.cache.entry(node).or_insert_with(|| {
-            let tree = inputs.tree;
-            let mut reps = vec![tree.node(node).rep];
-            let mut level = vec![node];
-            for _ in 0..inputs.sub_depth {
-                level = level
-                    .iter()
-                    .flat_map(|&n| {
-                        let c = tree.node(n).children;
-                        if c[0] == NONE { vec![] } else { c.to_vec() }
-                    })
-                    .collect();
-                reps.extend(level.iter().map(|&n| tree.node(n).rep));
-            }
-            reps.sort_unstable();
-            reps.dedup();
-            let at: Box<[Vec3]> = inputs
-                .probes
+impl Held {
+    fn new(inputs: &CutInputs, node: u32) -> Self {
+        let tree = inputs.tree;
+        let mut reps = vec![tree.node(node).rep];
+        let mut level = vec![node];
+        for _ in 0..inputs.sub_depth {
+            level = level
                 .iter()
-                .map(|p| {
-                    let point = ShadingPoint::new(p, &inputs.scene.materials[p.material as usize]);
-                    reps.iter().fold(Vec3::ZERO, |acc, &r| {
-                        let rep = Vpl {
-                            intensity: Vec3::ONE,
-                            ..inputs.vpls[r as usize]
-                        };
-                        acc.max(point.unshadowed(&rep, inputs.d_min2))
-                    })
+                .flat_map(|&n| {
+                    let c = tree.node(n).children;
+                    if c[0] == NONE { vec![] } else { c.to_vec() }
                 })
                 .collect();
-            // `f.max(a)`, not `a.max(f)`: a NaN channel of f is not taken into the peak.
-            let peak = at.iter().fold(Vec3::ZERO, |a, &f| f.max(a));
-            Probed { at, peak }
-        })
+            reps.extend(level.iter().map(|&n| tree.node(n).rep));
+        }
+        reps.sort_unstable();
+        reps.dedup();
+        let at: Box<[Vec3]> = inputs
+            .probes
+            .iter()
+            .map(|p| {
+                let point = ShadingPoint::new(p, &inputs.scene.materials[p.material as usize]);
+                reps.iter().fold(Vec3::ZERO, |acc, &r| {
+                    let rep = Vpl {
+                        intensity: Vec3::ONE,
+                        ..inputs.vpls[r as usize]
+                    };
+                    acc.max(point.unshadowed(&rep, inputs.d_min2))
+                })
+            })
+            .collect();
+        // `f.max(a)`, not `a.max(f)`: a NaN channel of f is not taken into the peak.
+        let peak = at.iter().fold(Vec3::ZERO, |a, &f| f.max(a));
+        let n = tree.node(node);
+        Held {
+            intensity: n.intensity,
+            lum: n.lum(),
+            leaf: n.is_leaf(),
+            at,
+            peak,
+        }
     }
 }
 
 impl List {
+    /// The list of `nodes` in order, Γ not yet computed.
+    fn new(inputs: &CutInputs, nodes: &[u32]) -> Self {
+        let n = nodes.len() as u32;
+        List {
+            node: nodes.to_vec(),
+            prev: (0..n).map(|i| if i == 0 { NONE } else { i - 1 }).collect(),
+            next: (0..n)
+                .map(|i| if i + 1 == n { NONE } else { i + 1 })
+                .collect(),
+            gamma: vec![0.0; nodes.len()],
+            version: vec![0; nodes.len()],
+            held: nodes.iter().map(|&id| Held::new(inputs, id)).collect(),
+        }
+    }
+
     /// The slots of N(slot), walking the list (Eq. 1, capped), into `out` (cleared first).
-    /// `lum` gives a node's intensity (luminance).
+    /// `lum` gives a slot's intensity (luminance).
     fn nearby(&self, lum: &impl Fn(u32) -> f32, slot: u32, max_walk: usize, out: &mut Vec<u32>) {
-        let bound = 2.0 * lum(self.node[slot as usize]);
+        let bound = 2.0 * lum(slot);
         out.clear();
         out.push(slot);
         for dir in [&self.prev, &self.next] {
@@ -207,26 +205,19 @@ impl List {
                 .skip(1)
                 .take(max_walk)
             };
-            let passed = walk().map(|s| lum(self.node[s as usize]));
+            let passed = walk().map(lum);
             out.extend(walk().take(reach(bound, passed, max_walk)));
         }
     }
 
     /// Γ of `slot`: its intensity on the largest borrowed F over N(slot) and the probes;
     /// `near` is scratch for N(slot).
-    fn gamma(
-        &self,
-        inputs: &CutInputs,
-        borrowed: &mut Borrowed,
-        slot: u32,
-        near: &mut Vec<u32>,
-    ) -> f32 {
-        let intensity = inputs.tree.node(self.node[slot as usize]).intensity;
+    fn gamma(&self, slot: u32, max_walk: usize, near: &mut Vec<u32>) -> f32 {
+        let intensity = self.held[slot as usize].intensity;
         let mut g = 0.0f32;
-        let lum = |n: u32| inputs.tree.node(n).lum();
-        self.nearby(&lum, slot, inputs.max_walk, near);
+        self.nearby(&|s| self.held[s as usize].lum, slot, max_walk, near);
         for &k in near.iter() {
-            let probed = borrowed.get(self.node[k as usize]);
+            let probed = &self.held[k as usize];
             // Intensities and F are ≥ 0 and luminance is monotone in each channel (also as
             // rounded): a node whose peak cannot raise the maximum has no probe that can.
             if luminance(intensity * probed.peak) <= g {
@@ -333,7 +324,6 @@ fn expand(
 struct ByGamma<'a> {
     inputs: &'a CutInputs<'a>,
     list: List,
-    borrowed: Borrowed<'a>,
     /// Σ_j Γ_j.
     sum: f64,
     /// Scratch for a slot's N(j).
@@ -344,11 +334,11 @@ impl ByGamma<'_> {
     /// Recompute Γ of `slot` and push it if it can be split.
     fn refresh(&mut self, heap: &mut BinaryHeap<Ranked<u32, u32>>, slot: u32) {
         let list = &mut self.list;
-        let g = list.gamma(self.inputs, &mut self.borrowed, slot, &mut self.near);
+        let g = list.gamma(slot, self.inputs.max_walk, &mut self.near);
         self.sum += g as f64 - list.gamma[slot as usize] as f64;
         list.gamma[slot as usize] = g;
         list.version[slot as usize] += 1;
-        if !self.inputs.tree.node(list.node[slot as usize]).is_leaf() {
+        if !list.held[slot as usize].leaf {
             heap.push(Ranked {
                 key: g,
                 id: slot,
@@ -387,6 +377,8 @@ impl Refinement for ByGamma<'_> {
         list.next.push(after);
         list.gamma.push(0.0);
         list.version.push(0);
+        list.held[s as usize] = Held::new(inputs, left);
+        list.held.push(Held::new(inputs, right));
         list.next[s as usize] = t;
         if after != NONE {
             list.prev[after as usize] = t;
@@ -493,30 +485,10 @@ fn split_for_rows(
 /// The cut of a slice.
 pub fn cut(inputs: &CutInputs) -> SliceCut {
     let tree = inputs.tree;
-    let mut list = List {
-        node: Vec::new(),
-        prev: Vec::new(),
-        next: Vec::new(),
-        gamma: Vec::new(),
-        version: Vec::new(),
-    };
-    for (i, &root) in initial_cut(tree, inputs.initial_cut).iter().enumerate() {
-        list.node.push(root);
-        list.prev.push(if i == 0 { NONE } else { i as u32 - 1 });
-        list.next.push(NONE);
-        if i > 0 {
-            list.next[i - 1] = i as u32;
-        }
-        list.gamma.push(0.0);
-        list.version.push(0);
-    }
+    let list = List::new(inputs, &initial_cut(tree, inputs.initial_cut));
     let mut by_gamma = ByGamma {
         inputs,
         list,
-        borrowed: Borrowed {
-            inputs,
-            cache: HashMap::default(),
-        },
         sum: 0.0,
         near: Vec::new(),
     };
@@ -747,6 +719,7 @@ mod tests {
             next: vec![NONE; 6],
             gamma: vec![0.0; 6],
             version: vec![0; 6],
+            held: Vec::new(),
         };
         for (k, &slot) in order.iter().enumerate() {
             list.node[slot as usize] = k as u32;
@@ -757,7 +730,12 @@ mod tests {
         }
         let nearby = |slot: u32, max_walk: usize| {
             let mut out = vec![7, 7];
-            list.nearby(&|n| lum[n as usize], slot, max_walk, &mut out);
+            list.nearby(
+                &|s| lum[list.node[s as usize] as usize],
+                slot,
+                max_walk,
+                &mut out,
+            );
             out
         };
         let set = |j: usize| {
