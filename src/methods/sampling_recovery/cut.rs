@@ -111,9 +111,9 @@ struct List {
     version: Vec<u32>,
     /// What Γ needs of each slot's node, kept with the slot: the light tree's nodes are large
     /// and scattered in memory, and every split recomputes Γ for the slots within reach of it,
-    /// each walking up to `max_walk` slots each way. (The tree's nodes were read, and F_k
-    /// looked up in a hash map by node, 10–20 times per slot and split; the cut phase was a
-    /// third of the samples at 256², 100k VPLs, 256-row slices.)
+    /// each walking up to `max_walk` slots each way. (Read from the tree, and F_k looked up
+    /// in a hash map by node, the cut phase was a third of the samples at 256², 100k VPLs,
+    /// 256-row slices.)
     held: Vec<Held>,
 }
 
