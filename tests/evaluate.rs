@@ -427,7 +427,7 @@ fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
 
 #[test]
 fn the_shipped_suites_load() {
-    for name in ["default", "quick", "scale", "stress"] {
+    for name in ["default", "quick", "scale", "spp8", "stress"] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("suites/{name}.toml"));
         let suite = Suite::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         for s in &suite.scenes {
