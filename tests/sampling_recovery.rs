@@ -327,22 +327,35 @@ fn row_refinement_bounds_the_worst_pixel() {
     }
 }
 
+/// `method` at 4 gather points per pixel, with sampling-recovery's parameters set by `tweak`.
+fn render_4spp(
+    s: &Scene,
+    tracer: &dyn manylights::accel::Tracer,
+    method: MethodKind,
+    sample_merging: bool,
+    tweak: impl Fn(&mut manylights::config::RecoveryParams),
+) -> Rendered {
+    let mut settings = RenderSettings {
+        method,
+        spp: 4,
+        ..Default::default()
+    };
+    tweak(&mut settings.recovery);
+    settings.recovery.sample_merging = sample_merging;
+    common::render(s, tracer, &settings)
+}
+
 /// Rows that stand for a pixel's gather points on one surface (`merge.rs`): at 4 spp they cut
 /// the entries per pixel to under half, and keep the error under half of MDLC's (measured at
-/// 64², 2k VPLs: relative MSE 1.9e-6 merged, 5.9e-8 with a row per point, 7.7e-6 for MDLC;
-/// entries per pixel 954 against 3142).
+/// 64², 2k VPLs: relative MSE 1.0e-6 merged, 1.9e-6 before each point was shaded with its
+/// own unshadowed values, 5.9e-8 with a row per point, 7.7e-6 for MDLC; entries per pixel 954
+/// against 3142).
 #[test]
 fn merged_pixel_samples_keep_the_error_below_mdlc_with_fewer_entries() {
     let s = scene("cornell-box/cornell-box.toml", 64, 2_000);
     let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
     let at_4spp = |method: MethodKind, sample_merging: bool| {
-        let mut settings = RenderSettings {
-            method,
-            spp: 4,
-            ..Default::default()
-        };
-        settings.recovery.sample_merging = sample_merging;
-        common::render(&s, tracer.as_ref(), &settings)
+        render_4spp(&s, tracer.as_ref(), method, sample_merging, |_| {})
     };
     let brute = at_4spp(MethodKind::Brute, true);
     let mdlc = at_4spp(MethodKind::MdLightcuts, true);
@@ -368,4 +381,28 @@ fn merged_pixel_samples_keep_the_error_below_mdlc_with_fewer_entries() {
         entries(&apart)
     );
     assert!(merged.stats.shadow_rays_per_pixel.mean < apart.stats.shadow_rays_per_pixel.mean);
+}
+
+/// A merged row's points share its visibility but are shaded with their own unshadowed values
+/// where those differ (`shade::members`): near the corner light, where U changes across a
+/// pixel, the merged rows stay within 4× the error of a row per point (measured at 64², 2k
+/// VPLs, 4 spp, α 0.01, ρ₀ 2 %, ε_row 0.3: relative MSE 1.70e-3 merged, 6.74e-4 with a row per
+/// point; 8.94e-3 merged when every point took its row's radiance).
+#[test]
+fn merged_rows_shade_each_point_with_its_own_unshadowed_values() {
+    let s = scene("stress/corner-light.toml", 64, 2_000);
+    let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+    let at_4spp = |method: MethodKind, sample_merging: bool| {
+        render_4spp(&s, tracer.as_ref(), method, sample_merging, |p| {
+            p.alpha = 0.01;
+            p.sample_rate = 0.02;
+            p.row_epsilon = 0.3;
+        })
+    };
+    let brute = at_4spp(MethodKind::Brute, true);
+    let error = |r: &Rendered| ImageError::between(&r.image, &brute.image, 0.04).relative_mse;
+    let merged = error(&at_4spp(MethodKind::SamplingRecovery, true));
+    let apart = error(&at_4spp(MethodKind::SamplingRecovery, false));
+    eprintln!("corner light 64², 4 spp: relative MSE merged {merged:.3e}, apart {apart:.3e}");
+    assert!(merged <= 4.0 * apart, "{merged} vs a row per point {apart}");
 }

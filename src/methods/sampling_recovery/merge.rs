@@ -20,6 +20,16 @@
 //! where U varies fast across a pixel: the floor along a box's foot, lit by VPLs on the box at
 //! grazing angles (worst pixel 0.67, 7 pixels more than 25 % off; a shadow edge inside a
 //! pixel is also seen from one point). `--no-sample-merging` keeps a row per point.
+//!
+//! A row's visibility is its points', but not its unshadowed values: a point whose largest
+//! columns differ from the row's is shaded with its own U and the row's V̂
+//! ([`shade::members`](super::shade::members)). On every other scene at 8 spp (128², 10k VPLs,
+//! α 0.01, ε_row 0.3) the merged rows had had 1.4–5.8× the relative MSE of a row per point
+//! (corner light 9.65e-4 against 5.46e-4, many small lights 4.72e-5 against 1.03e-5, the two
+//! dragons 1.69e-5 against 2.90e-6): near a light, and on a curved surface whose triangles'
+//! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
+//! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
+//! changing inside a pixel (the dragons' scales, the lamps' edges).
 
 use glam::Vec3;
 
@@ -41,6 +51,18 @@ pub struct Merged {
     /// For every row, the gather point (the member nearest the centroid) that the row's rays
     /// and cut are counted on.
     pub rep: Vec<u32>,
+    /// The gather points of every row, row after row: row `r`'s are
+    /// `members[member_start[r]..member_start[r + 1]]`.
+    pub members: Vec<u32>,
+    /// Where each row's members start in `members`, and one past the last row's.
+    pub member_start: Vec<u32>,
+}
+
+impl Merged {
+    /// The gather points that row `r` stands for.
+    pub fn members_of(&self, r: usize) -> &[u32] {
+        &self.members[self.member_start[r] as usize..self.member_start[r + 1] as usize]
+    }
 }
 
 /// Whether `b` lies on the surface of `a` (a group's first point) as far as merging goes.
@@ -84,6 +106,8 @@ pub fn merge(gather: &GatherPoints) -> Option<Merged> {
     let mut rows = Vec::new();
     let mut rep = Vec::new();
     let mut row_of = vec![u32::MAX; points.len()];
+    let mut all_members: Vec<u32> = Vec::with_capacity(points.len());
+    let mut member_start = vec![0u32];
     let mut members: Vec<u32> = Vec::new();
     let mut start = 0;
     while start < points.len() {
@@ -103,6 +127,8 @@ pub fn merge(gather: &GatherPoints) -> Option<Merged> {
             for &i in &members {
                 row_of[i as usize] = rows.len() as u32;
             }
+            all_members.extend_from_slice(&members);
+            member_start.push(all_members.len() as u32);
             let (point, counted_on) = row(points, &members);
             rows.push(point);
             rep.push(counted_on);
@@ -118,6 +144,8 @@ pub fn merge(gather: &GatherPoints) -> Option<Merged> {
         },
         row_of,
         rep,
+        members: all_members,
+        member_start,
     })
 }
 
@@ -178,6 +206,15 @@ mod tests {
         // Every point's weight is in exactly one row.
         let total: f32 = m.gather.points.iter().map(|p| p.weight).sum();
         assert_eq!(total, 2.0);
+        // Each row lists its members, and every point is a member of its own row.
+        assert_eq!(m.members_of(0), [0, 1, 3]);
+        assert_eq!(m.members_of(2), [4, 7]);
+        for r in 0..m.gather.points.len() {
+            for &i in m.members_of(r) {
+                assert_eq!(m.row_of[i as usize] as usize, r);
+            }
+        }
+        assert_eq!(m.members.len(), 8);
     }
 
     #[test]

@@ -29,7 +29,11 @@
 //!   4.0e-7 against 5.93 s for 8.6e-8 with a row per point (1169 entries per pixel against
 //!   8139; 0.055 % of the pixels more than 20 % off against none), and the cheap settings'
 //!   frontier moved about 4× in time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in
-//!   0.83 s). `--no-sample-merging` is its ablation switch;
+//!   0.83 s). `--no-sample-merging` is its ablation switch. A row's points share its
+//!   visibility, but a point whose largest columns' unshadowed values differ from the row's
+//!   is shaded with its own ([`shade::members`]): without that, on the corner light at 8 spp
+//!   the merged rows had 1.8× the error of a row per point (9.65e-4 against 5.46e-4 at α 0.01,
+//!   ε_row 0.3), with it 0.92× (5.02e-4);
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
@@ -100,7 +104,9 @@ use self::matrix::{Entry, Reduced};
 use super::{Context, Diagnostics, Method, MethodKind, MethodOutput, slicing};
 use crate::config::RecoveryParams;
 use crate::error::Result;
+use crate::gather::GatherPoint;
 use crate::rng::{Domain, Rng};
+use crate::shading::ShadingPoint;
 use crate::stats::Phase;
 
 /// The method.
@@ -243,6 +249,8 @@ const STEPS: [&str; 8] = [
 struct SliceResult {
     rows: Vec<u32>,
     radiance: Vec<Vec3>,
+    /// The radiance of the gather points of this slice's merged rows, by point index.
+    members: Vec<(u32, Vec3)>,
     rays: Vec<u32>,
     report: SliceReport,
     times: StepTimes,
@@ -265,20 +273,33 @@ impl Method for SamplingRecovery {
             .then(|| merge::merge(ctx.gather))
             .flatten();
         let Some(merged) = merged else {
-            return self.render_rows(ctx);
+            return Ok(self.render_rows(ctx, None)?.0);
         };
         let rows = Context {
             gather: &merged.gather,
             ..*ctx
         };
-        let out = self.render_rows(&rows)?;
-        Ok(expand(out, &merged))
+        let members = Members {
+            merged: &merged,
+            points: &ctx.gather.points,
+        };
+        let (out, own) = self.render_rows(&rows, Some(&members))?;
+        Ok(expand(out, &merged, &own))
     }
 }
 
-/// The output per gather point of a render of merged rows: each point sees its row's
-/// radiance; the rays and the cut are counted on the row's representative.
-fn expand(out: MethodOutput, merged: &merge::Merged) -> MethodOutput {
+/// The gather points behind merged rows, for shading each at its own place
+/// ([`shade::members`]).
+struct Members<'a> {
+    merged: &'a merge::Merged,
+    /// The image's gather points, which `merged` indexes.
+    points: &'a [GatherPoint],
+}
+
+/// The output per gather point of a render of merged rows: each point has its own radiance
+/// where `own` gives it (a point of a row of several, by index), else its row's; the rays and
+/// the cut are counted on the row's representative.
+fn expand(out: MethodOutput, merged: &merge::Merged, own: &[(u32, Vec3)]) -> MethodOutput {
     let n = merged.row_of.len();
     let mut shadow_rays = vec![0; n];
     let mut cut_size = vec![0; n];
@@ -286,9 +307,16 @@ fn expand(out: MethodOutput, merged: &merge::Merged) -> MethodOutput {
         shadow_rays[i as usize] = out.shadow_rays[r];
         cut_size[i as usize] = out.cut_size[r];
     }
-    let per_point = |v: &[Vec3]| merged.row_of.iter().map(|&r| v[r as usize]).collect();
+    let mut radiance: Vec<Vec3> = merged
+        .row_of
+        .iter()
+        .map(|&r| out.radiance[r as usize])
+        .collect();
+    for &(i, r) in own {
+        radiance[i as usize] = r;
+    }
     MethodOutput {
-        radiance: per_point(&out.radiance),
+        radiance,
         shadow_rays,
         cut_size,
         point_labels: merged
@@ -301,8 +329,13 @@ fn expand(out: MethodOutput, merged: &merge::Merged) -> MethodOutput {
 }
 
 impl SamplingRecovery {
-    /// Steps 1–9 for the rows of `ctx.gather`.
-    fn render_rows(&self, ctx: &Context) -> Result<MethodOutput> {
+    /// Steps 1–9 for the rows of `ctx.gather`; with `members` (the rows are merged), also the
+    /// radiance of each gather point of a row of several, by the point's index.
+    fn render_rows(
+        &self,
+        ctx: &Context,
+        members: Option<&Members>,
+    ) -> Result<(MethodOutput, Vec<(u32, Vec3)>)> {
         let tree = ctx.tree()?;
         let start = Instant::now();
         let points = &ctx.gather.points;
@@ -317,7 +350,7 @@ impl SamplingRecovery {
             .par_iter()
             .enumerate()
             .map(|(s, rows)| {
-                let r = self.slice(ctx, tree, &keys, rows, s as u64);
+                let r = self.slice(ctx, tree, &keys, rows, s as u64, members);
                 bar.inc(1);
                 r
             })
@@ -334,7 +367,9 @@ impl SamplingRecovery {
         };
         let mut times = StepTimes::default();
         let mut reports = Vec::with_capacity(results.len());
+        let mut own = Vec::new();
         for (s, r) in results.into_iter().enumerate() {
+            own.extend_from_slice(&r.members);
             for (k, &row) in r.rows.iter().enumerate() {
                 out.radiance[row as usize] = r.radiance[k];
                 out.shadow_rays[row as usize] = r.rays[k];
@@ -356,7 +391,7 @@ impl SamplingRecovery {
             out.phases.push(Phase::new(name, wall * t / busy));
         }
         out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
-        Ok(out)
+        Ok((out, own))
     }
 
     /// Steps 2–9 for one slice.
@@ -367,6 +402,7 @@ impl SamplingRecovery {
         all_keys: &[slicing::RowKey],
         rows: &[u32],
         s: u64,
+        members: Option<&Members>,
     ) -> SliceResult {
         let p = &self.params;
         let mut times = StepTimes::default();
@@ -536,11 +572,60 @@ impl SamplingRecovery {
         };
         lap(&mut times, 7);
 
+        // The gather points of merged rows, each shaded at its own place with its row's
+        // visibility (timed with the shading).
+        let mut own = Vec::new();
+        if let Some(m) = members {
+            let mut receivers = Vec::new();
+            let mut values = Vec::new();
+            for (k, &row) in rows.iter().enumerate() {
+                let of = m.merged.members_of(row as usize);
+                if of.len() < 2 {
+                    continue;
+                }
+                // The member that is the row's point (where the row is not a centroid) has
+                // the row's radiance.
+                let at = &matrix.points[k];
+                let others: Vec<u32> = of
+                    .iter()
+                    .copied()
+                    .filter(|&q| {
+                        let gp = &m.points[q as usize];
+                        gp.position != at.position || gp.wo != at.wo
+                    })
+                    .collect();
+                receivers.clear();
+                receivers.extend(others.iter().map(|&q| {
+                    let gp = &m.points[q as usize];
+                    ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize])
+                }));
+                values.clear();
+                shade::members(
+                    &matrix,
+                    &filled.guesses,
+                    recovered,
+                    k,
+                    radiance[k],
+                    &receivers,
+                    ctx.shading.d_min2,
+                    &mut values,
+                );
+                own.extend(
+                    others
+                        .iter()
+                        .zip(&values)
+                        .filter_map(|(&q, v)| v.map(|v| (q, v))),
+                );
+            }
+            lap(&mut times, 6);
+        }
+
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
         let traced_count = matrix.state.iter().filter(|e| e.is_sampled()).count();
         SliceResult {
             rows: rows.to_vec(),
             radiance,
+            members: own,
             rays: matrix.rays.clone(),
             report: SliceReport {
                 rows: matrix.m,
