@@ -347,7 +347,7 @@ fn render_4spp(
 
 /// Rows that stand for a pixel's gather points on one surface (`merge.rs`): at 4 spp they cut
 /// the entries per pixel to under half, and keep the error under half of MDLC's (measured at
-/// 64², 2k VPLs: relative MSE 1.0e-6 merged, 1.9e-6 before each point was shaded with its
+/// 64², 2k VPLs: relative MSE 1.04e-6 merged, 1.9e-6 before each point was shaded with its
 /// own unshadowed values, 5.9e-8 with a row per point, 7.7e-6 for MDLC; entries per pixel 954
 /// against 3142).
 #[test]

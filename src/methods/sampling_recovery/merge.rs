@@ -29,7 +29,12 @@
 //! dragons 1.69e-5 against 2.90e-6): near a light, and on a curved surface whose triangles'
 //! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
 //! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
-//! changing inside a pixel (the dragons' scales, the lamps' edges).
+//! changing inside a pixel (the dragons' scales, the lamps' edges): so each point also traces
+//! its rays to the row's 8 largest columns, and one that sees any of them otherwise than the
+//! row is rendered again as a row of its own (`APART_SHARE` in `mod.rs`): 5.21e-6 on the
+//! dragons, 2.01e-5 on the many small lights, the Cornell box 4.21e-6. How many points that
+//! takes depends on the scene: at the defaults 932 of the dragons' 131,072, 216 of the many
+//! small lights', and on the thicket's straws 68,516 of 121,420 (at α 0.01).
 
 use glam::Vec3;
 

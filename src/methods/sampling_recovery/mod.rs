@@ -31,9 +31,13 @@
 //!   frontier moved about 4× in time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in
 //!   0.83 s). `--no-sample-merging` is its ablation switch. A row's points share its
 //!   visibility, but a point whose largest columns' unshadowed values differ from the row's
-//!   is shaded with its own ([`shade::members`]): without that, on the corner light at 8 spp
-//!   the merged rows had 1.8× the error of a row per point (9.65e-4 against 5.46e-4 at α 0.01,
-//!   ε_row 0.3), with it 0.92× (5.02e-4);
+//!   is shaded with its own ([`shade::members`]), and a point whose shadow rays to the row's
+//!   8 largest columns disagree with the row's visibility (where that column's U is above
+//!   [`APART_SHARE`] of the row's radiance) is rendered again as a row of its own, in slices
+//!   of such points: at 8 spp, 128², 10k VPLs, defaults, the merged rows had 7.5× and 8.5× the
+//!   error of Lightcuts at ε 2 % on the two dragons and the many small lights (1.16e-5 and
+//!   2.83e-5 against 1.55e-6 and 3.32e-6) and now 0.87× and 0.13× (1.35e-6, 4.26e-7), at
+//!   more time (the thicket, where 56 % of the points go apart, 18.3 → 59.1 s);
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
@@ -251,6 +255,9 @@ struct SliceResult {
     radiance: Vec<Vec3>,
     /// The radiance of the gather points of this slice's merged rows, by point index.
     members: Vec<(u32, Vec3)>,
+    /// Gather points of this slice's merged rows that see one of their row's largest columns
+    /// otherwise than the row: rendered again as rows of their own.
+    apart: Vec<u32>,
     rays: Vec<u32>,
     report: SliceReport,
     times: StepTimes,
@@ -283,10 +290,15 @@ impl Method for SamplingRecovery {
             merged: &merged,
             points: &ctx.gather.points,
         };
-        let (out, own) = self.render_rows(&rows, Some(&members))?;
-        Ok(expand(out, &merged, &own))
+        let (out, own, own_rays) = self.render_rows(&rows, Some(&members))?;
+        Ok(expand(out, &merged, &own, &own_rays))
     }
 }
+
+/// A merged row's point whose shadow ray to one of the row's [`shade::PROBE_COLUMNS`] largest
+/// columns disagrees with the row's visibility there, where that column's U is above this
+/// share of the row's radiance, is rendered again as a row of its own.
+pub const APART_SHARE: f32 = 0.01;
 
 /// The gather points behind merged rows, for shading each at its own place
 /// ([`shade::members`]).
@@ -299,7 +311,12 @@ struct Members<'a> {
 /// The output per gather point of a render of merged rows: each point has its own radiance
 /// where `own` gives it (a point of a row of several, by index), else its row's; the rays and
 /// the cut are counted on the row's representative.
-fn expand(out: MethodOutput, merged: &merge::Merged, own: &[(u32, Vec3)]) -> MethodOutput {
+fn expand(
+    out: MethodOutput,
+    merged: &merge::Merged,
+    own: &[(u32, Vec3)],
+    own_rays: &[(u32, u32)],
+) -> MethodOutput {
     let n = merged.row_of.len();
     let mut shadow_rays = vec![0; n];
     let mut cut_size = vec![0; n];
@@ -314,6 +331,9 @@ fn expand(out: MethodOutput, merged: &merge::Merged, own: &[(u32, Vec3)]) -> Met
         .collect();
     for &(i, r) in own {
         radiance[i as usize] = r;
+    }
+    for &(i, rays) in own_rays {
+        shadow_rays[i as usize] += rays;
     }
     MethodOutput {
         radiance,
@@ -330,12 +350,14 @@ fn expand(out: MethodOutput, merged: &merge::Merged, own: &[(u32, Vec3)]) -> Met
 
 impl SamplingRecovery {
     /// Steps 1–9 for the rows of `ctx.gather`; with `members` (the rows are merged), also the
-    /// radiance of each gather point of a row of several, by the point's index.
+    /// radiance of each gather point of a row of several that is shaded on its own, by the
+    /// point's index, and the shadow rays of those rendered as rows of their own.
+    #[allow(clippy::type_complexity)]
     fn render_rows(
         &self,
         ctx: &Context,
         members: Option<&Members>,
-    ) -> Result<(MethodOutput, Vec<(u32, Vec3)>)> {
+    ) -> Result<(MethodOutput, Vec<(u32, Vec3)>, Vec<(u32, u32)>)> {
         let tree = ctx.tree()?;
         let start = Instant::now();
         let points = &ctx.gather.points;
@@ -368,8 +390,10 @@ impl SamplingRecovery {
         let mut times = StepTimes::default();
         let mut reports = Vec::with_capacity(results.len());
         let mut own = Vec::new();
+        let mut apart = Vec::new();
         for (s, r) in results.into_iter().enumerate() {
             own.extend_from_slice(&r.members);
+            apart.extend_from_slice(&r.apart);
             for (k, &row) in r.rows.iter().enumerate() {
                 out.radiance[row as usize] = r.radiance[k];
                 out.shadow_rays[row as usize] = r.rays[k];
@@ -390,8 +414,37 @@ impl SamplingRecovery {
         for (name, t) in STEPS.iter().zip(times.0) {
             out.phases.push(Phase::new(name, wall * t / busy));
         }
+        // The points that see one of their row's largest columns otherwise than the row:
+        // rows of their own, in slices of their own (their slices join the report).
+        let mut own_rays = Vec::new();
+        if let Some(m) = members.filter(|_| !apart.is_empty()) {
+            apart.sort_unstable();
+            apart.dedup();
+            let sub = crate::gather::GatherPoints {
+                points: apart.iter().map(|&q| m.points[q as usize]).collect(),
+                emitted: Vec::new(),
+                primary_rays: 0,
+                spp: ctx.gather.spp,
+            };
+            let (again, _, _) = self.render_rows(
+                &Context {
+                    gather: &sub,
+                    ..*ctx
+                },
+                None,
+            )?;
+            own.retain(|(q, _)| apart.binary_search(q).is_err());
+            own.extend(apart.iter().copied().zip(again.radiance.iter().copied()));
+            own_rays.extend(apart.iter().copied().zip(again.shadow_rays.iter().copied()));
+            for (p, q) in out.phases.iter_mut().zip(&again.phases) {
+                p.seconds += q.seconds;
+            }
+            if let Diagnostics::SamplingRecovery(r) = again.diagnostics {
+                reports.extend(r.per_slice);
+            }
+        }
         out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
-        Ok((out, own))
+        Ok((out, own, own_rays))
     }
 
     /// Steps 2–9 for one slice.
@@ -575,6 +628,8 @@ impl SamplingRecovery {
         // The gather points of merged rows, each shaded at its own place with its row's
         // visibility (timed with the shading).
         let mut own = Vec::new();
+        let mut apart: Vec<u32> = Vec::new();
+        let mut checks: Vec<(u32, u32, u32)> = Vec::new();
         if let Some(m) = members {
             let mut receivers = Vec::new();
             let mut values = Vec::new();
@@ -616,8 +671,41 @@ impl SamplingRecovery {
                         .zip(&values)
                         .filter_map(|(&q, v)| v.map(|v| (q, v))),
                 );
+                let top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
+                for &q in &others {
+                    for &j in &top {
+                        checks.push((q, k as u32, j));
+                    }
+                }
             }
             lap(&mut times, 6);
+            // Each member's visibility of the row's largest columns: a member that sees one of
+            // them otherwise than the row is rendered as a row of its own.
+            let mut blocked = Vec::new();
+            let mut rays = Vec::new();
+            for chunk in checks.chunks(256) {
+                rays.clear();
+                rays.extend(chunk.iter().map(|&(q, _, j)| {
+                    crate::shading::shadow_ray(&m.points[q as usize], &matrix.columns[j as usize])
+                }));
+                blocked.clear();
+                blocked.resize(chunk.len(), false);
+                ctx.tracer.occluded(&rays, &mut blocked);
+                for (&(q, k, j), &b) in chunk.iter().zip(&blocked) {
+                    let (k, j) = (k as usize, j as usize);
+                    matrix.rays[k] += 1;
+                    let e = matrix.at(k, j);
+                    let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
+                    let seen = if b { 0.0 } else { 1.0 };
+                    if (v - seen).abs() > 0.5
+                        && matrix.u[e] > APART_SHARE * crate::color::luminance(radiance[k])
+                        && apart.last() != Some(&q)
+                    {
+                        apart.push(q);
+                    }
+                }
+            }
+            lap(&mut times, 2);
         }
 
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
@@ -626,6 +714,7 @@ impl SamplingRecovery {
             rows: rows.to_vec(),
             radiance,
             members: own,
+            apart,
             rays: matrix.rays.clone(),
             report: SliceReport {
                 rows: matrix.m,

@@ -130,3 +130,19 @@ pub const OWN_SHARE: f32 = 0.02;
 /// Columns below this share of a row's radiance keep the row's value for its points
 /// ([`members`]).
 pub const SMALL_SHARE: f32 = 1e-3;
+
+/// The columns of row `i` with the largest unshadowed luminance (at most `count`, U > 0), the
+/// largest first; ties by column.
+pub fn largest_columns(matrix: &Reduced, i: usize, count: usize) -> Vec<u32> {
+    let mut lit: Vec<(f32, u32)> = (0..matrix.n)
+        .map(|j| (matrix.u[matrix.at(i, j)], j as u32))
+        .filter(|&(u, _)| u > 0.0)
+        .collect();
+    let order = |a: &(f32, u32), b: &(f32, u32)| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1));
+    if count < lit.len() {
+        lit.select_nth_unstable_by(count, order);
+        lit.truncate(count);
+    }
+    lit.sort_unstable_by(order);
+    lit.into_iter().map(|(_, j)| j).collect()
+}
