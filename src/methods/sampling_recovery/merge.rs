@@ -23,8 +23,9 @@
 //!
 //! A row's visibility is its points', but not its unshadowed values: a point whose largest
 //! columns differ from the row's is shaded with its own U and the row's V̂
-//! ([`shade::members`](super::shade::members)). On every other scene at 8 spp (128², 10k VPLs,
-//! α 0.01, ε_row 0.3) the merged rows had had 1.4–5.8× the relative MSE of a row per point
+//! ([`shade::members`](super::shade::members)). On the seven scenes other than the Cornell box,
+//! at 8 spp (128², 10k VPLs, α 0.01, ε_row 0.3), the merged rows had had 1.8–5.8× the relative
+//! MSE of a row per point
 //! (corner light 9.65e-4 against 5.46e-4, many small lights 4.72e-5 against 1.03e-5, the two
 //! dragons 1.69e-5 against 2.90e-6): near a light, and on a curved surface whose triangles'
 //! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:

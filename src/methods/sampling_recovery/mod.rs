@@ -280,7 +280,7 @@ impl Method for SamplingRecovery {
             .then(|| merge::merge(ctx.gather))
             .flatten();
         let Some(merged) = merged else {
-            return Ok(self.render_rows(ctx, None)?.0);
+            return Ok(self.render_rows(ctx, None)?.out);
         };
         let rows = Context {
             gather: &merged.gather,
@@ -290,8 +290,8 @@ impl Method for SamplingRecovery {
             merged: &merged,
             points: &ctx.gather.points,
         };
-        let (out, own, own_rays) = self.render_rows(&rows, Some(&members))?;
-        Ok(expand(out, &merged, &own, &own_rays))
+        let r = self.render_rows(&rows, Some(&members))?;
+        Ok(expand(r.out, &merged, &r.own, &r.own_rays))
     }
 }
 
@@ -299,6 +299,16 @@ impl Method for SamplingRecovery {
 /// columns disagrees with the row's visibility there, where that column's U is above this
 /// share of the row's radiance, is rendered again as a row of its own.
 pub const APART_SHARE: f32 = 0.01;
+
+/// What [`SamplingRecovery::render_rows`] gives: the rows' output, and for merged rows the
+/// points shaded on their own.
+struct RowsOutput {
+    out: MethodOutput,
+    /// The radiance of each gather point shaded on its own, by the point's index.
+    own: Vec<(u32, Vec3)>,
+    /// The shadow rays of the points rendered as rows of their own, by the point's index.
+    own_rays: Vec<(u32, u32)>,
+}
 
 /// The gather points behind merged rows, for shading each at its own place
 /// ([`shade::members`]).
@@ -352,12 +362,7 @@ impl SamplingRecovery {
     /// Steps 1–9 for the rows of `ctx.gather`; with `members` (the rows are merged), also the
     /// radiance of each gather point of a row of several that is shaded on its own, by the
     /// point's index, and the shadow rays of those rendered as rows of their own.
-    #[allow(clippy::type_complexity)]
-    fn render_rows(
-        &self,
-        ctx: &Context,
-        members: Option<&Members>,
-    ) -> Result<(MethodOutput, Vec<(u32, Vec3)>, Vec<(u32, u32)>)> {
+    fn render_rows(&self, ctx: &Context, members: Option<&Members>) -> Result<RowsOutput> {
         let tree = ctx.tree()?;
         let start = Instant::now();
         let points = &ctx.gather.points;
@@ -426,13 +431,15 @@ impl SamplingRecovery {
                 primary_rays: 0,
                 spp: ctx.gather.spp,
             };
-            let (again, _, _) = self.render_rows(
-                &Context {
-                    gather: &sub,
-                    ..*ctx
-                },
-                None,
-            )?;
+            let again = self
+                .render_rows(
+                    &Context {
+                        gather: &sub,
+                        ..*ctx
+                    },
+                    None,
+                )?
+                .out;
             own.retain(|(q, _)| apart.binary_search(q).is_err());
             own.extend(apart.iter().copied().zip(again.radiance.iter().copied()));
             own_rays.extend(apart.iter().copied().zip(again.shadow_rays.iter().copied()));
@@ -444,7 +451,7 @@ impl SamplingRecovery {
             }
         }
         out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
-        Ok((out, own, own_rays))
+        Ok(RowsOutput { out, own, own_rays })
     }
 
     /// Steps 2–9 for one slice.
@@ -633,6 +640,7 @@ impl SamplingRecovery {
         if let Some(m) = members {
             let mut receivers = Vec::new();
             let mut values = Vec::new();
+            let mut others: Vec<u32> = Vec::new();
             for (k, &row) in rows.iter().enumerate() {
                 let of = m.merged.members_of(row as usize);
                 if of.len() < 2 {
@@ -641,14 +649,11 @@ impl SamplingRecovery {
                 // The member that is the row's point (where the row is not a centroid) has
                 // the row's radiance.
                 let at = &matrix.points[k];
-                let others: Vec<u32> = of
-                    .iter()
-                    .copied()
-                    .filter(|&q| {
-                        let gp = &m.points[q as usize];
-                        gp.position != at.position || gp.wo != at.wo
-                    })
-                    .collect();
+                others.clear();
+                others.extend(of.iter().copied().filter(|&q| {
+                    let gp = &m.points[q as usize];
+                    gp.position != at.position || gp.wo != at.wo
+                }));
                 receivers.clear();
                 receivers.extend(others.iter().map(|&q| {
                     let gp = &m.points[q as usize];
