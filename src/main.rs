@@ -15,6 +15,20 @@ use manylights::methods::MethodKind;
 use manylights::verify::crosscheck;
 use manylights::{memory, output, render, scene};
 
+/// `println!` that does not panic where stdout is closed early (`manylights compare … | head`):
+/// the rest of the output is dropped and the command goes on with its work (an error map still
+/// gets written); any other failure to write is told on stderr.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
+            if e.kind() != std::io::ErrorKind::BrokenPipe {
+                eprintln!("warning: cannot write to stdout: {e}");
+            }
+        }
+    }};
+}
+
 /// Many-lights rendering with virtual point lights.
 #[derive(Parser)]
 #[command(name = "manylights", version, about, long_about = None)]
@@ -461,16 +475,16 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
         let embree = accel::build(Backend::Embree, &scene)?;
         let bvh = accel::build(Backend::Bvh, &scene)?;
         let report = crosscheck::run(&scene, embree.as_ref(), bvh.as_ref(), &crosscheck::Options { spp: args.scene.spp });
-        println!("{} vs {} on {}", report.backends[0], report.backends[1], scene.source.display());
+        say!("{} vs {} on {}", report.backends[0], report.backends[1], scene.source.display());
         print!("{}", report.table());
         for d in report.examples.iter().filter(|d| d.verdict == crosscheck::Verdict::Unexplained).take(5) {
-            println!("unexplained: {d:?}");
+            say!("unexplained: {d:?}");
         }
         if let Some(path) = &args.json {
             write_json(path, &report)?;
         }
         if report.passed() {
-            println!(
+            say!(
                 "identical visibility: no unexplained disagreement, explained {} ≤ {:.0e} of {} rays ({} more stopped on a shared edge)",
                 report.explained(),
                 crosscheck::MAX_EXPLAINED_SHARE,
@@ -479,7 +493,7 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         } else {
-            println!(
+            say!(
                 "FAILED: {} unexplained, {} explained of {} rays",
                 report.unexplained(),
                 report.explained(),
@@ -542,16 +556,16 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
             args.reference.display()
         );
     }
-    println!("rmse {:.6e}", e.rmse);
-    println!("relative mse {:.6e}", e.relative_mse);
-    println!("mean relative error {:.6}", e.mean_relative_error);
-    println!(
+    say!("rmse {:.6e}", e.rmse);
+    say!("relative mse {:.6e}", e.relative_mse);
+    say!("mean relative error {:.6}", e.mean_relative_error);
+    say!(
         "pixels within {} relative error: {:.4} %",
         e.tolerance,
         100.0 * e.within_tolerance
     );
-    println!("worst pixel relative error {:.4}", e.worst_relative_error);
-    println!(
+    say!("worst pixel relative error {:.4}", e.worst_relative_error);
+    say!(
         "pixels more than {} off: {:.4} %",
         manylights::report::FAR_OFF,
         100.0 * e.far_off
@@ -562,7 +576,7 @@ fn compare(args: CompareArgs) -> Result<ExitCode> {
         let unit = args.tolerance.max(1e-12) / 100.0;
         let counts: Vec<u64> = errors.iter().map(|&e| (e / unit).min(1e9) as u64).collect();
         output::write_heatmap(path, image.width, image.height, &counts, Some(200))?;
-        println!("wrote {}", path.display());
+        say!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -617,7 +631,7 @@ fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
     for n in &evaluation.notes {
         eprintln!("note: {n}");
     }
-    println!(
+    say!(
         "{} runs ({failed} failed); wrote {}",
         evaluation.runs.len(),
         out.join("index.html").display()
@@ -658,7 +672,7 @@ fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
 /// Write `value` as pretty JSON to `path` (atomically, see [`output::write_json`]).
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     output::write_json(path, value)?;
-    println!("wrote {}", path.display());
+    say!("wrote {}", path.display());
     Ok(())
 }
 

@@ -673,6 +673,34 @@ fn compare_refuses_nan_and_mismatched_images() {
     assert!(out.contains("rmse 0"), "{out}");
 }
 
+/// A reader that stops early (`manylights compare a.exr b.exr | head -1`) is not a crash: the
+/// command used to panic on its next line ("failed printing to stdout: Broken pipe"), before
+/// writing the error map.
+#[test]
+fn compare_into_a_closed_pipe_still_writes_its_error_map() {
+    let d = common::temp_dir("compare-closed-pipe");
+    let mut image = Image::new(4, 4);
+    image.pixels.iter_mut().for_each(|p| *p = Vec3::splat(0.5));
+    output::write_exr(&d.join("a.exr"), &image).unwrap();
+    let map = d.join("map.png");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_manylights"))
+        .args(["compare", "--error-map"])
+        .arg(&map)
+        .arg(d.join("a.exr"))
+        .arg(d.join("a.exr"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before the command prints anything.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(map.is_file(), "the error map is written");
+}
+
 #[test]
 fn method_specific_flags_on_other_methods_are_not_silent() {
     let s = quad_scene("method-flags", "");
