@@ -194,6 +194,12 @@ impl ShadingPoint {
         }
     }
 
+    /// Where the point is.
+    #[inline]
+    pub fn position(&self) -> Vec3 {
+        self.position
+    }
+
     /// [`unshadowed`] of this point.
     #[inline]
     pub fn unshadowed(&self, vpl: &Vpl, d_min2: f32) -> Vec3 {

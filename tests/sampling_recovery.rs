@@ -335,9 +335,22 @@ fn render_4spp(
     sample_merging: bool,
     tweak: impl Fn(&mut manylights::config::RecoveryParams),
 ) -> Rendered {
+    render_spp(s, tracer, method, 4, sample_merging, tweak)
+}
+
+/// `method` at `spp` gather points per pixel, with sampling-recovery's parameters set by
+/// `tweak`.
+fn render_spp(
+    s: &Scene,
+    tracer: &dyn manylights::accel::Tracer,
+    method: MethodKind,
+    spp: u32,
+    sample_merging: bool,
+    tweak: impl Fn(&mut manylights::config::RecoveryParams),
+) -> Rendered {
     let mut settings = RenderSettings {
         method,
-        spp: 4,
+        spp,
         ..Default::default()
     };
     tweak(&mut settings.recovery);
@@ -405,4 +418,39 @@ fn merged_rows_shade_each_point_with_its_own_unshadowed_values() {
     let apart = error(&at_4spp(MethodKind::SamplingRecovery, false));
     eprintln!("corner light 64², 4 spp: relative MSE merged {merged:.3e}, apart {apart:.3e}");
     assert!(merged <= 4.0 * apart, "{merged} vs a row per point {apart}");
+}
+
+/// A merged row stands only for points whose unshadowed values are like its own
+/// (`shade::APART_U`): on the glossy floor at 8 spp (128², 10k VPLs, the defaults) a row whose
+/// strongest cluster its refinement had split stood for points whose own lobe saw that
+/// cluster's representative up to 11× brighter, and the worst pixel was 2.88 off brute force
+/// (0.027 with a row per point); with such points rendered as rows of their own, 0.34.
+/// Measured against the render with a row per point, which the test takes as its reference
+/// (brute force takes 40 s here): worst pixel 2.87 before, 0.34 after.
+#[test]
+fn merged_rows_do_not_stand_for_points_whose_lobe_differs() {
+    let s = scene("stress/glossy.toml", 128, 10_000);
+    let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+    let at_8spp = |sample_merging: bool| {
+        render_spp(
+            &s,
+            tracer.as_ref(),
+            MethodKind::SamplingRecovery,
+            8,
+            sample_merging,
+            |_| {},
+        )
+    };
+    let apart = at_8spp(false);
+    let merged = at_8spp(true);
+    let e = ImageError::between(&merged.image, &apart.image, 0.04);
+    let Diagnostics::SamplingRecovery(r) = &merged.stats.diagnostics else {
+        panic!("sampling-recovery's report");
+    };
+    eprintln!(
+        "glossy 128², 8 spp: merged against a row per point: worst pixel {:.3}, relative MSE {:.3e}; {} of {} points apart",
+        e.worst_relative_error, e.relative_mse, r.apart_points, r.member_points
+    );
+    assert!(e.worst_relative_error < 1.0, "{}", e.worst_relative_error);
+    assert!(r.apart_points > 0 && r.apart_points < r.member_points / 10);
 }

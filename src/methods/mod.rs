@@ -92,7 +92,7 @@ pub enum Diagnostics {
     /// Lightcuts and Multidimensional Lightcuts.
     Cuts(lightcuts::CutReport),
     /// Matrix sampling-and-recovery.
-    SamplingRecovery(sampling_recovery::Report),
+    SamplingRecovery(Box<sampling_recovery::Report>),
     /// LightSlice.
     LightSlice(lightslice::Report),
     /// Matrix Row-Column Sampling.
@@ -124,7 +124,9 @@ fn combine((a, na): (Diagnostics, usize), (b, nb): (Diagnostics, usize)) -> (Dia
         (Diagnostics::SamplingRecovery(x), Diagnostics::SamplingRecovery(y)) => {
             let mut slices = x.per_slice;
             slices.extend(y.per_slice);
-            Diagnostics::SamplingRecovery(sampling_recovery::Report::new(x.params, slices))
+            Diagnostics::SamplingRecovery(Box::new(sampling_recovery::Report::new(
+                x.params, slices,
+            )))
         }
         (Diagnostics::LightSlice(mut x), Diagnostics::LightSlice(y)) => {
             let total = (x.slices + y.slices).max(1) as f64;

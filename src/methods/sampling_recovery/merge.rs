@@ -31,11 +31,15 @@
 //! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
 //! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
 //! changing inside a pixel (the dragons' scales, the lamps' edges): so each point also traces
-//! its rays to the row's 8 largest columns, and one that sees any of them otherwise than the
-//! row is rendered again as a row of its own (`APART_SHARE` in `mod.rs`): 5.21e-6 on the
-//! dragons, 2.01e-5 on the many small lights, the Cornell box 4.21e-6. How many points that
-//! takes depends on the scene: at the defaults 932 of the dragons' 131,072, 216 of the many
-//! small lights', and on the thicket's straws 68,516 of 121,420 (at α 0.01).
+//! its rays to the row's 8 largest columns and is shaded with its own visibility of them; one
+//! whose differences there carry more than 1 % of the row's radiance, whose own U of those
+//! columns is more than 50 % off the row's (a glossy lobe), or that sees VPLs the row is just
+//! behind, is rendered again as a row of its own (`APART_SHARE` in `mod.rs`,
+//! `shade::APART_U`, `shade::HIDDEN_SHARE`). At 8 spp, 128², 10k VPLs, the defaults, against
+//! brute force: the two dragons 1.16e-5 (neither step) → 6.26e-7, the many small lights
+//! 2.83e-5 → 4.04e-7, the glossy floor's worst pixel 2.88 → 0.34. How many points that takes
+//! depends on the scene: at the defaults 3,000 of the dragons' 116,372 points in rows of
+//! several, 2,231 of the many small lights', and on the thicket's straws 46,816 of 107,113.
 
 use glam::Vec3;
 

@@ -31,13 +31,18 @@
 //!   frontier moved about 4× in time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in
 //!   0.83 s). `--no-sample-merging` is its ablation switch. A row's points share its
 //!   visibility, but a point whose largest columns' unshadowed values differ from the row's
-//!   is shaded with its own ([`shade::members`]), and a point whose shadow rays to the row's
-//!   8 largest columns disagree with the row's visibility (where that column's U is above
-//!   [`APART_SHARE`] of the row's radiance) is rendered again as a row of its own, in slices
-//!   of such points: at 8 spp, 128², 10k VPLs, defaults, the merged rows had 7.5× and 8.5× the
-//!   error of Lightcuts at ε 2 % on the two dragons and the many small lights (1.16e-5 and
-//!   2.83e-5 against 1.55e-6 and 3.32e-6) and now 0.87× and 0.13× (1.35e-6, 4.26e-7), at
-//!   more time (the thicket, where 56 % of the points go apart, 18.3 → 59.1 s);
+//!   is shaded with its own ([`shade::members`]); each point traces rays to the row's 8
+//!   largest columns and is shaded with its own visibility of those that it sees otherwise
+//!   than the row. A point is rendered again as a row of its own, in slices of such points,
+//!   where those differences carry more than [`APART_SHARE`] of the row's radiance, where its
+//!   own unshadowed values of the row's largest columns differ from the row's by more than
+//!   [`shade::APART_U`], or where it sees light the row cannot (columns just behind the
+//!   row's side of their VPL's plane, [`shade::HIDDEN_SHARE`]). At 8 spp, 128², 10k VPLs,
+//!   defaults, the merged rows had 7.5× and 8.5× the error of Lightcuts at ε 2 % on the two
+//!   dragons and the many small lights (1.16e-5 and 2.83e-5 against 1.55e-6 and 3.32e-6), and
+//!   a worst pixel 2.88 off on the glossy floor; now 0.40× and 0.12× (6.26e-7, 4.04e-7) and
+//!   0.34, at more time where many points go apart (the thicket, 46,816 of the 107,113
+//!   points in rows of several: 51.5 s, 17.1 s with none apart);
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
@@ -100,12 +105,13 @@ pub mod shade;
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use serde::Serialize;
 
 use self::matrix::{Entry, Reduced};
 use super::{Context, Diagnostics, Method, MethodKind, MethodOutput, slicing};
+use crate::color::luminance;
 use crate::config::RecoveryParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
@@ -168,6 +174,16 @@ pub struct SliceReport {
     pub held_out_error_prediction: f64,
     /// Error of the recovery on the held-out entries.
     pub held_out_error_recovery: f64,
+    /// Gather points of this slice's merged rows checked against their row's visibility
+    /// (every member but the row's own point).
+    pub member_points: usize,
+    /// Of those, points whose rays to their row's largest columns differed from the row's
+    /// visibility and were shaded with their own there.
+    pub corrected_points: usize,
+    /// Of those, points rendered again as rows of their own: their unshadowed values differ
+    /// from the row's by more than [`shade::APART_U`], or their visibility's differences
+    /// carried more than [`APART_SHARE`] of the row's radiance.
+    pub apart_points: usize,
 }
 
 /// What the method reports: its parameters, summaries over the slices, and every slice.
@@ -201,6 +217,12 @@ pub struct Report {
     pub mean_iterations: f64,
     /// Slices shaded from the recovered matrix.
     pub recovered_slices: usize,
+    /// Gather points of merged rows checked against their row's visibility, over all slices.
+    pub member_points: usize,
+    /// Of those, points shaded with their own visibility of their row's largest columns.
+    pub corrected_points: usize,
+    /// Of those, points rendered again as rows of their own.
+    pub apart_points: usize,
     /// Every slice.
     pub per_slice: Vec<SliceReport>,
 }
@@ -226,6 +248,9 @@ impl Report {
             mean_rank: mean(|r| r.rank as f64),
             mean_iterations: mean(|r| r.iterations as f64),
             recovered_slices: per_slice.iter().filter(|r| r.recovery_used).count(),
+            member_points: per_slice.iter().map(|r| r.member_points).sum(),
+            corrected_points: per_slice.iter().map(|r| r.corrected_points).sum(),
+            apart_points: per_slice.iter().map(|r| r.apart_points).sum(),
             per_slice,
         }
     }
@@ -295,10 +320,11 @@ impl Method for SamplingRecovery {
     }
 }
 
-/// A merged row's point whose shadow ray to one of the row's [`shade::PROBE_COLUMNS`] largest
-/// columns disagrees with the row's visibility there, where that column's U is above this
-/// share of the row's radiance, is rendered again as a row of its own.
-pub const APART_SHARE: f32 = 0.01;
+/// A merged row's point traces shadow rays to the row's [`shade::PROBE_COLUMNS`] largest
+/// columns; where they differ from the row's visibility it is shaded with its own there, and
+/// where those differences (its own U where it sees otherwise) sum to more than this share of
+/// the row's radiance, it is rendered again as a row of its own.
+pub const APART_SHARE: f64 = 0.01;
 
 /// What [`SamplingRecovery::render_rows`] gives: the rows' output, and for merged rows the
 /// points shaded on their own.
@@ -450,7 +476,8 @@ impl SamplingRecovery {
                 reports.extend(r.per_slice);
             }
         }
-        out.diagnostics = Diagnostics::SamplingRecovery(Report::new(self.params, reports));
+        out.diagnostics =
+            Diagnostics::SamplingRecovery(Box::new(Report::new(self.params, reports)));
         Ok(RowsOutput { out, own, own_rays })
     }
 
@@ -636,8 +663,15 @@ impl SamplingRecovery {
         // visibility (timed with the shading).
         let mut own = Vec::new();
         let mut apart: Vec<u32> = Vec::new();
-        let mut checks: Vec<(u32, u32, u32)> = Vec::new();
+        let (mut member_points, mut corrected_points) = (0, 0);
         if let Some(m) = members {
+            // Every point of a row of several other than the row's own: its index, its row
+            // in the slice and its radiance so far (its own U with the row's V̂, or the
+            // row's radiance).
+            let mut shaded: Vec<(u32, u32, Vec3)> = Vec::new();
+            // The rays each of them traces to its row's largest columns: (its place in
+            // `shaded`, the column, its own U of that column).
+            let mut checks: Vec<(u32, u32, Vec3)> = Vec::new();
             let mut receivers = Vec::new();
             let mut values = Vec::new();
             let mut others: Vec<u32> = Vec::new();
@@ -670,44 +704,65 @@ impl SamplingRecovery {
                     ctx.shading.d_min2,
                     &mut values,
                 );
-                own.extend(
-                    others
-                        .iter()
-                        .zip(&values)
-                        .filter_map(|(&q, v)| v.map(|v| (q, v))),
-                );
                 let top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
-                for &q in &others {
+                for ((&q, v), receiver) in others.iter().zip(&values).zip(&receivers) {
+                    let v = match *v {
+                        shade::Member::Row => radiance[k],
+                        shade::Member::Own(v) => v,
+                        shade::Member::Apart => {
+                            member_points += 1;
+                            apart.push(q);
+                            continue;
+                        }
+                    };
+                    let at = shaded.len() as u32;
+                    shaded.push((q, k as u32, v));
                     for &j in &top {
-                        checks.push((q, k as u32, j));
+                        let u =
+                            receiver.unshadowed(&matrix.columns[j as usize], ctx.shading.d_min2);
+                        checks.push((at, j, u));
                     }
                 }
             }
             lap(&mut times, 6);
-            // Each member's visibility of the row's largest columns: a member that sees one of
-            // them otherwise than the row is rendered as a row of its own.
+            // Each point's visibility of its row's largest columns: where it differs from
+            // the row's, the point is shaded with its own; a point whose differences carry
+            // more than [`APART_SHARE`] of its row's radiance is rendered as a row of its own.
+            let mut differs = vec![(DVec3::ZERO, 0.0f64); shaded.len()];
             let mut blocked = Vec::new();
             let mut rays = Vec::new();
             for chunk in checks.chunks(256) {
                 rays.clear();
-                rays.extend(chunk.iter().map(|&(q, _, j)| {
+                rays.extend(chunk.iter().map(|&(at, j, _)| {
+                    let q = shaded[at as usize].0;
                     crate::shading::shadow_ray(&m.points[q as usize], &matrix.columns[j as usize])
                 }));
                 blocked.clear();
                 blocked.resize(chunk.len(), false);
                 ctx.tracer.occluded(&rays, &mut blocked);
-                for (&(q, k, j), &b) in chunk.iter().zip(&blocked) {
-                    let (k, j) = (k as usize, j as usize);
-                    matrix.rays[k] += 1;
-                    let e = matrix.at(k, j);
+                for (&(at, j, u), &b) in chunk.iter().zip(&blocked) {
+                    let k = shaded[at as usize].1;
+                    matrix.rays[k as usize] += 1;
+                    let e = matrix.at(k as usize, j as usize);
                     let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
                     let seen = if b { 0.0 } else { 1.0 };
-                    if (v - seen).abs() > 0.5
-                        && matrix.u[e] > APART_SHARE * crate::color::luminance(radiance[k])
-                        && apart.last() != Some(&q)
-                    {
-                        apart.push(q);
+                    if seen != v {
+                        let d = &mut differs[at as usize];
+                        d.0 += u.as_dvec3() * (seen - v);
+                        d.1 += luminance(u) as f64 * (seen - v).abs();
                     }
+                }
+            }
+            for (&(q, k, r), &(delta, share)) in shaded.iter().zip(&differs) {
+                let row = radiance[k as usize];
+                member_points += 1;
+                corrected_points += usize::from(share > 0.0);
+                if share > APART_SHARE * luminance(row) as f64 {
+                    apart.push(q);
+                } else if share > 0.0 {
+                    own.push((q, (r.as_dvec3() + delta).max(DVec3::ZERO).as_vec3()));
+                } else if r != row {
+                    own.push((q, r));
                 }
             }
             lap(&mut times, 2);
@@ -715,6 +770,7 @@ impl SamplingRecovery {
 
         let nonzero = matrix.state.iter().filter(|&&e| e != Entry::Zero).count();
         let traced_count = matrix.state.iter().filter(|e| e.is_sampled()).count();
+        let apart_points = apart.len();
         SliceResult {
             rows: rows.to_vec(),
             radiance,
@@ -744,6 +800,9 @@ impl SamplingRecovery {
                 held_out: choice.held_out,
                 held_out_error_prediction: choice.prediction_error,
                 held_out_error_recovery: choice.recovery_error,
+                member_points,
+                corrected_points,
+                apart_points,
             },
             times,
         }

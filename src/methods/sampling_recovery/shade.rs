@@ -11,6 +11,7 @@ use super::recovery::recovered;
 use super::separation::Separated;
 use crate::color::luminance;
 use crate::shading::ShadingPoint;
+use crate::vpl::VplKind;
 
 /// V̂ of entry `k`: 1 or 0 where traced, else its recovered luminance (from `recovery`, when
 /// given) over its unshadowed luminance, or its prediction in `guesses`, 1 or 0; 0 where
@@ -52,16 +53,31 @@ pub fn shade(matrix: &Reduced, guesses: &Guesses, recovery: Option<&Separated>) 
     radiance.into_iter().map(|r| r.as_vec3()).collect()
 }
 
-/// The radiance of each gather point that row `i` of `matrix` stands for (a merged row, see
-/// [`merge`](super::merge)), or `None` where the row's own radiance stands: the point's own
-/// unshadowed values over the slice's columns, with the row's visibility, plus what the row's
-/// refinement added to its own sum over the columns (`row_radiance` less that sum). So a row's
-/// points share its shadow rays but not their distances, angles and BRDF: where those change
-/// across a pixel (near a light, on a curved surface) each point is shaded at its own place.
-///
-/// A point is shaded on its own only where its [`PROBE_COLUMNS`] largest columns of the row
-/// differ from the row's by more than [`OWN_SHARE`] of their sum; columns giving less than
-/// [`SMALL_SHARE`] of the row's radiance keep the row's value. Never below zero.
+/// How a gather point of a merged row is shaded ([`members`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Member {
+    /// With its row's radiance.
+    Row,
+    /// With its own unshadowed values and its row's visibility.
+    Own(Vec3),
+    /// Its unshadowed values differ too much from its row's for the row to stand for it
+    /// ([`APART_U`]): it is rendered as a row of its own.
+    Apart,
+}
+
+/// How each gather point that row `i` of `matrix` stands for (a merged row, see
+/// [`merge`](super::merge)) is shaded. A point whose [`PROBE_COLUMNS`] largest columns of the
+/// row give within [`OWN_SHARE`] of their sum for the row takes the row's radiance. One whose
+/// sum differs by more than [`APART_U`] of the row's goes apart: the row's visibility, found
+/// for the row's BRDF lobe and distances, and its refinement of the cut do not carry over
+/// (on the glossy floor at 8 spp a row whose cluster the refinement had split stood for
+/// points whose own lobe saw that cluster's representative 11× brighter). Any other is
+/// shaded with its own unshadowed values over the slice's columns and the row's visibility,
+/// plus what the row's refinement added to its own sum over the columns (`row_radiance` less
+/// that sum): so a row's points share its shadow rays but not their distances, angles and
+/// BRDF, and where those change across a pixel (near a light, on a curved surface) each point
+/// is shaded at its own place. Columns giving less than [`SMALL_SHARE`] of the row's radiance
+/// keep the row's value. Never below zero.
 #[allow(clippy::too_many_arguments)]
 pub fn members(
     matrix: &Reduced,
@@ -71,7 +87,7 @@ pub fn members(
     row_radiance: Vec3,
     points: &[ShadingPoint],
     d_min2: f32,
-    out: &mut Vec<Option<Vec3>>,
+    out: &mut Vec<Member>,
 ) {
     // The row's lit entries: (its luminance V̂ · U, column, V̂).
     let mut lit: Vec<(f32, u32, f64)> = Vec::new();
@@ -93,6 +109,36 @@ pub fn members(
     if probes > 0 && probes < lit.len() {
         lit.select_nth_unstable_by(probes - 1, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     }
+    // Columns the row does not see because it lies just behind their VPL's plane or they
+    // lie just below its own, within the reach of its points: a point on the other side sees
+    // them, with a visibility no ray of the row's has found.
+    let at = &matrix.points[i];
+    let reach = points
+        .iter()
+        .map(|p| p.position().distance(at.position))
+        .fold(0.0f32, f32::max);
+    let mut hidden: Vec<u32> = Vec::new();
+    if reach > 0.0 {
+        for j in 0..matrix.n {
+            if matrix.state[matrix.at(i, j)] != Entry::Zero {
+                continue;
+            }
+            let vpl = &matrix.columns[j];
+            let d = at.position - vpl.position;
+            let flat = 1e-3 * d.length();
+            let behind_light = vpl.kind == VplKind::Oriented && {
+                let a = d.dot(vpl.normal);
+                a < -flat && a > -reach
+            };
+            let below_point = vpl.kind != VplKind::Directional && {
+                let b = -d.dot(at.normal);
+                b < -flat && b > -reach
+            };
+            if behind_light || below_point {
+                hidden.push(j as u32);
+            }
+        }
+    }
     let (top, rest) = lit.split_at(probes);
     let top_row: f64 = top.iter().map(|&(c, _, _)| c as f64).sum();
     let small = SMALL_SHARE * luminance(row_radiance);
@@ -103,8 +149,21 @@ pub fn members(
             .iter()
             .map(|&(_, j, v)| luminance(p.unshadowed(column(j), d_min2)) as f64 * v)
             .sum();
-        if (top_own - top_row).abs() <= OWN_SHARE as f64 * top_row {
-            out.push(None);
+        let unseen: f64 = hidden
+            .iter()
+            .map(|&j| luminance(p.unshadowed(column(j), d_min2)) as f64)
+            .sum();
+        if unseen > HIDDEN_SHARE as f64 * luminance(row_radiance) as f64 {
+            out.push(Member::Apart);
+            continue;
+        }
+        let differ = (top_own - top_row).abs();
+        if differ <= OWN_SHARE as f64 * top_row {
+            out.push(Member::Row);
+            continue;
+        }
+        if differ > APART_U as f64 * top_row {
+            out.push(Member::Apart);
             continue;
         }
         let mut sum = DVec3::ZERO;
@@ -116,7 +175,7 @@ pub fn members(
             };
             sum += u.as_dvec3() * v;
         }
-        out.push(Some((sum + refined).max(DVec3::ZERO).as_vec3()));
+        out.push(Member::Own((sum + refined).max(DVec3::ZERO).as_vec3()));
     }
 }
 
@@ -126,6 +185,14 @@ pub const PROBE_COLUMNS: usize = 8;
 /// How far a point's largest columns may differ from its row's, as a share of their sum,
 /// before the point is shaded on its own ([`members`]).
 pub const OWN_SHARE: f32 = 0.02;
+
+/// How far a point's largest columns may differ from its row's, as a share of their sum,
+/// before the point is rendered as a row of its own ([`members`]).
+pub const APART_U: f32 = 0.5;
+
+/// How much of its row's radiance a point's own unshadowed values over the columns the row
+/// does not see may sum to before the point is rendered as a row of its own ([`members`]).
+pub const HIDDEN_SHARE: f32 = 0.02;
 
 /// Columns below this share of a row's radiance keep the row's value for its points
 /// ([`members`]).
