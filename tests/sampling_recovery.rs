@@ -420,16 +420,10 @@ fn merged_rows_shade_each_point_with_its_own_unshadowed_values() {
     assert!(merged <= 4.0 * apart, "{merged} vs a row per point {apart}");
 }
 
-/// A merged row stands only for points whose unshadowed values are like its own
-/// (`shade::APART_U`): on the glossy floor at 8 spp (128², 10k VPLs, the defaults) a row whose
-/// strongest cluster its refinement had split stood for points whose own lobe saw that
-/// cluster's representative up to 11× brighter, and the worst pixel was 2.88 off brute force
-/// (0.027 with a row per point); with such points rendered as rows of their own, 0.34.
-/// Measured against the render with a row per point, which the test takes as its reference
-/// (brute force takes 40 s here): worst pixel 2.87 before, 0.34 after.
-#[test]
-fn merged_rows_do_not_stand_for_points_whose_lobe_differs() {
-    let s = scene("stress/glossy.toml", 128, 10_000);
+/// Sampling-recovery's defaults at 128², 8 spp, 10k VPLs with merged rows, against the same
+/// with a row per point: the error, and the merged render.
+fn merged_against_a_row_per_point(rel: &str) -> (ImageError, Rendered) {
+    let s = scene(rel, 128, 10_000);
     let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
     let at_8spp = |sample_merging: bool| {
         render_spp(
@@ -443,7 +437,22 @@ fn merged_rows_do_not_stand_for_points_whose_lobe_differs() {
     };
     let apart = at_8spp(false);
     let merged = at_8spp(true);
-    let e = ImageError::between(&merged.image, &apart.image, 0.04);
+    (
+        ImageError::between(&merged.image, &apart.image, 0.04),
+        merged,
+    )
+}
+
+/// A merged row stands only for points whose unshadowed values are like its own
+/// (`shade::APART_U`): on the glossy floor at 8 spp (128², 10k VPLs, the defaults) a row whose
+/// strongest cluster its refinement had split stood for points whose own lobe saw that
+/// cluster's representative up to 11× brighter, and the worst pixel was 2.88 off brute force
+/// (0.027 with a row per point); with such points rendered as rows of their own, 0.34.
+/// Measured against the render with a row per point, which the test takes as its reference
+/// (brute force takes 40 s here): worst pixel 2.87 before, 0.34 after.
+#[test]
+fn merged_rows_do_not_stand_for_points_whose_lobe_differs() {
+    let (e, merged) = merged_against_a_row_per_point("stress/glossy.toml");
     let Diagnostics::SamplingRecovery(r) = &merged.stats.diagnostics else {
         panic!("sampling-recovery's report");
     };
@@ -453,4 +462,22 @@ fn merged_rows_do_not_stand_for_points_whose_lobe_differs() {
     );
     assert!(e.worst_relative_error < 1.0, "{}", e.worst_relative_error);
     assert!(r.apart_points > 0 && r.apart_points < r.member_points / 10);
+}
+
+/// A merged row's points take their own U of the columns whose VPL's plane passes through the
+/// pixel (`shade::near_planes`): on the corner light's ceiling next to the lamp, whose
+/// emitting plane crosses the pixel, the row's U of the lamp is near zero (edge-on) and its
+/// points' is not. Against a row per point at 128², 8 spp, 10k VPLs, the defaults: worst
+/// pixel 0.33 and 0.012 % of pixels more than 25 % off when columns below 0.1 % of the row's
+/// radiance kept the row's U for every point; 0.17 and none now.
+#[test]
+fn merged_rows_see_a_lamp_whose_plane_crosses_the_pixel() {
+    let (e, _) = merged_against_a_row_per_point("stress/corner-light.toml");
+    eprintln!(
+        "corner light 128², 8 spp: merged against a row per point: worst pixel {:.3}, {:.4} % more than 25 % off",
+        e.worst_relative_error,
+        100.0 * e.far_off
+    );
+    assert!(e.worst_relative_error < 0.25, "{}", e.worst_relative_error);
+    assert_eq!(e.far_off, 0.0);
 }

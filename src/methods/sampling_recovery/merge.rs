@@ -34,10 +34,11 @@
 //! its rays to the row's 8 largest columns and is shaded with its own visibility of them; one
 //! whose differences there carry more than 1 % of the row's radiance, whose own U of those
 //! columns is more than 50 % off the row's (a glossy lobe), or that sees VPLs the row is just
-//! behind, is rendered again as a row of its own (`APART_SHARE` in `mod.rs`,
+//! behind (and every point takes its own U of the columns whose VPL's plane passes through
+//! the pixel), is rendered again as a row of its own (`APART_SHARE` in `mod.rs`,
 //! `shade::APART_U`, `shade::HIDDEN_SHARE`). At 8 spp, 128², 10k VPLs, the defaults, against
-//! brute force: the two dragons 1.16e-5 (neither step) → 6.26e-7, the many small lights
-//! 2.83e-5 → 4.04e-7, the glossy floor's worst pixel 2.88 → 0.34. How many points that takes
+//! brute force: the two dragons 1.16e-5 (neither step) → 6.22e-7, the many small lights
+//! 2.83e-5 → 3.40e-7, the glossy floor's worst pixel 2.88 → 0.34. How many points that takes
 //! depends on the scene: at the defaults 3,000 of the dragons' 116,372 points in rows of
 //! several, 2,231 of the many small lights', and on the thicket's straws 46,816 of 107,113.
 

@@ -36,11 +36,12 @@
 //!   than the row. A point is rendered again as a row of its own, in slices of such points,
 //!   where those differences carry more than [`APART_SHARE`] of the row's radiance, where its
 //!   own unshadowed values of the row's largest columns differ from the row's by more than
-//!   [`shade::APART_U`], or where it sees light the row cannot (columns just behind the
-//!   row's side of their VPL's plane, [`shade::HIDDEN_SHARE`]). At 8 spp, 128², 10k VPLs,
+//!   [`shade::APART_U`], or where it sees light the row cannot (columns whose VPL's plane
+//!   passes between the row and its points, [`shade::HIDDEN_SHARE`]); of the columns near
+//!   those planes every point takes its own U ([`shade::members`]). At 8 spp, 128², 10k VPLs,
 //!   defaults, the merged rows had 7.5× and 8.5× the error of Lightcuts at ε 2 % on the two
 //!   dragons and the many small lights (1.16e-5 and 2.83e-5 against 1.55e-6 and 3.32e-6), and
-//!   a worst pixel 2.88 off on the glossy floor; now 0.40× and 0.12× (6.26e-7, 4.04e-7) and
+//!   a worst pixel 2.88 off on the glossy floor; now 0.40× and 0.10× (6.22e-7, 3.40e-7) and
 //!   0.34, at more time where many points go apart (the thicket, 46,816 of the 107,113
 //!   points in rows of several: 51.5 s, 17.1 s with none apart);
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative

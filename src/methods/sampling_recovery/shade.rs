@@ -66,18 +66,24 @@ pub enum Member {
 }
 
 /// How each gather point that row `i` of `matrix` stands for (a merged row, see
-/// [`merge`](super::merge)) is shaded. A point whose [`PROBE_COLUMNS`] largest columns of the
-/// row give within [`OWN_SHARE`] of their sum for the row takes the row's radiance. One whose
-/// sum differs by more than [`APART_U`] of the row's goes apart: the row's visibility, found
-/// for the row's BRDF lobe and distances, and its refinement of the cut do not carry over
-/// (on the glossy floor at 8 spp a row whose cluster the refinement had split stood for
-/// points whose own lobe saw that cluster's representative 11× brighter). Any other is
-/// shaded with its own unshadowed values over the slice's columns and the row's visibility,
-/// plus what the row's refinement added to its own sum over the columns (`row_radiance` less
-/// that sum): so a row's points share its shadow rays but not their distances, angles and
-/// BRDF, and where those change across a pixel (near a light, on a curved surface) each point
-/// is shaded at its own place. Columns giving less than [`SMALL_SHARE`] of the row's radiance
-/// keep the row's value. Never below zero.
+/// [`merge`](super::merge)) is shaded. A point goes apart where its own U of the columns the
+/// row does not see, those whose VPL's plane or the row's tangent plane passes between the
+/// row and its points ([`near_planes`]), sums to more than [`HIDDEN_SHARE`] of the row's
+/// radiance (the row has no visibility for them), or where its own U of the row's
+/// [`PROBE_COLUMNS`] largest columns sums to more than [`APART_U`] away from the row's: the
+/// row's visibility, found for the row's BRDF lobe and distances, and its refinement of the
+/// cut do not carry over (on the glossy floor at 8 spp a row whose cluster the refinement had
+/// split stood for points whose own lobe saw that cluster's representative 11× brighter). A
+/// point whose largest columns give within [`OWN_SHARE`] of the row's, and whose columns near
+/// those planes within [`OWN_SHARE`] of the row's radiance, takes the row's radiance. Any
+/// other is shaded with its own unshadowed values over the slice's columns and the row's
+/// visibility, plus what the row's refinement added to its own sum over the columns
+/// (`row_radiance` less that sum): so a row's points share its shadow rays but not their
+/// distances, angles and BRDF, and where those change across a pixel (near a light, on a
+/// curved surface, along a lamp's edge-on plane) each point is shaded at its own place.
+/// Columns giving less than [`SMALL_SHARE`] of the row's radiance keep the row's value, but
+/// for those near the planes, where U changes by any factor across a pixel (the corner
+/// light's ceiling along the lamp's plane: 1.87 for 2.79). Never below zero.
 #[allow(clippy::too_many_arguments)]
 pub fn members(
     matrix: &Reduced,
@@ -109,66 +115,62 @@ pub fn members(
     if probes > 0 && probes < lit.len() {
         lit.select_nth_unstable_by(probes - 1, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     }
-    // Columns the row does not see because it lies just behind their VPL's plane or they
-    // lie just below its own, within the reach of its points: a point on the other side sees
-    // them, with a visibility no ray of the row's has found.
+    // Columns whose VPL's plane, or the row's tangent plane, passes within the reach of the
+    // row's points: across them U changes by any factor (a lamp's edge-on side), so each
+    // point takes its own U of them; where the row sees none of them (U = 0: it lies just
+    // behind), a point on the other side sees light with a visibility no ray of the row's
+    // has found.
     let at = &matrix.points[i];
     let reach = points
         .iter()
         .map(|p| p.position().distance(at.position))
         .fold(0.0f32, f32::max);
-    let mut hidden: Vec<u32> = Vec::new();
-    if reach > 0.0 {
-        for j in 0..matrix.n {
-            if matrix.state[matrix.at(i, j)] != Entry::Zero {
-                continue;
-            }
-            let vpl = &matrix.columns[j];
-            let d = at.position - vpl.position;
-            let flat = 1e-3 * d.length();
-            let behind_light = vpl.kind == VplKind::Oriented && {
-                let a = d.dot(vpl.normal);
-                a < -flat && a > -reach
-            };
-            let below_point = vpl.kind != VplKind::Directional && {
-                let b = -d.dot(at.normal);
-                b < -flat && b > -reach
-            };
-            if behind_light || below_point {
-                hidden.push(j as u32);
-            }
-        }
-    }
+    let near: Vec<bool> = (0..matrix.n)
+        .map(|j| reach > 0.0 && near_planes(at.position, at.normal, &matrix.columns[j], reach))
+        .collect();
+    let hidden: Vec<u32> = (0..matrix.n as u32)
+        .filter(|&j| near[j as usize] && matrix.state[matrix.at(i, j as usize)] == Entry::Zero)
+        .collect();
     let (top, rest) = lit.split_at(probes);
     let top_row: f64 = top.iter().map(|&(c, _, _)| c as f64).sum();
+    // The lit columns near the planes: (column, V̂), and the row's sum of V̂ · U over them.
+    let grazing: Vec<(u32, f64)> = lit
+        .iter()
+        .filter(|&&(_, j, _)| near[j as usize])
+        .map(|&(_, j, v)| (j, v))
+        .collect();
+    let grazing_row: f64 = lit
+        .iter()
+        .filter(|&&(_, j, _)| near[j as usize])
+        .map(|&(c, _, _)| c as f64)
+        .sum();
+    let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
     for p in points {
         let column = |j: u32| &matrix.columns[j as usize];
-        let top_own: f64 = top
-            .iter()
-            .map(|&(_, j, v)| luminance(p.unshadowed(column(j), d_min2)) as f64 * v)
-            .sum();
-        let unseen: f64 = hidden
-            .iter()
-            .map(|&j| luminance(p.unshadowed(column(j), d_min2)) as f64)
-            .sum();
-        if unseen > HIDDEN_SHARE as f64 * luminance(row_radiance) as f64 {
+        let own_luminance = |j: u32| luminance(p.unshadowed(column(j), d_min2)) as f64;
+        let unseen: f64 = hidden.iter().map(|&j| own_luminance(j)).sum();
+        if unseen > HIDDEN_SHARE as f64 * row_luminance {
             out.push(Member::Apart);
             continue;
         }
+        let top_own: f64 = top.iter().map(|&(_, j, v)| own_luminance(j) * v).sum();
         let differ = (top_own - top_row).abs();
-        if differ <= OWN_SHARE as f64 * top_row {
-            out.push(Member::Row);
-            continue;
-        }
         if differ > APART_U as f64 * top_row {
             out.push(Member::Apart);
             continue;
         }
+        let grazing_own: f64 = grazing.iter().map(|&(j, v)| own_luminance(j) * v).sum();
+        if differ <= OWN_SHARE as f64 * top_row
+            && (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance
+        {
+            out.push(Member::Row);
+            continue;
+        }
         let mut sum = DVec3::ZERO;
         for &(c, j, v) in top.iter().chain(rest) {
-            let u = if c < small {
+            let u = if c < small && !near[j as usize] {
                 matrix.u_rgb[matrix.at(i, j as usize)]
             } else {
                 p.unshadowed(column(j), d_min2)
@@ -177,6 +179,18 @@ pub fn members(
         }
         out.push(Member::Own((sum + refined).max(DVec3::ZERO).as_vec3()));
     }
+}
+
+/// Whether a point within `reach` of `position` (a row's point, with `normal`) may lie on the
+/// other side of `vpl`'s emitting plane, or see it from the other side of its own tangent
+/// plane, than the row: either plane passes within `reach` of the row, and not through it
+/// (a VPL in the row's own plane gives nothing to any point on it).
+fn near_planes(position: Vec3, normal: Vec3, vpl: &crate::vpl::Vpl, reach: f32) -> bool {
+    let d = position - vpl.position;
+    let flat = 1e-3 * d.length();
+    let near = |x: f32| x.abs() > flat && x.abs() < reach;
+    (vpl.kind == VplKind::Oriented && near(d.dot(vpl.normal)))
+        || (vpl.kind != VplKind::Directional && near(d.dot(normal)))
 }
 
 /// Columns on which a merged row's point is compared with the row ([`members`]).
