@@ -15,18 +15,23 @@ use manylights::methods::MethodKind;
 use manylights::verify::crosscheck;
 use manylights::{memory, output, render, scene};
 
-/// `println!` that does not panic where stdout is closed early (`manylights compare … | head`):
+/// Write to stdout without panicking where it is closed early (`manylights compare … | head`):
 /// the rest of the output is dropped and the command goes on with its work (an error map still
-/// gets written); any other failure to write is told on stderr.
+/// gets written); any other failure to write is told on stderr. [`say!`] is its `println!`.
+fn emit(args: std::fmt::Arguments) {
+    use std::io::Write as _;
+    if let Err(e) = std::io::stdout().lock().write_fmt(args)
+        && e.kind() != std::io::ErrorKind::BrokenPipe
+    {
+        eprintln!("warning: cannot write to stdout: {e}");
+    }
+}
+
+/// `println!` through [`emit`].
 macro_rules! say {
-    ($($t:tt)*) => {{
-        use std::io::Write as _;
-        if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
-            if e.kind() != std::io::ErrorKind::BrokenPipe {
-                eprintln!("warning: cannot write to stdout: {e}");
-            }
-        }
-    }};
+    ($($t:tt)*) => {
+        emit(format_args!("{}\n", format_args!($($t)*)))
+    };
 }
 
 /// Many-lights rendering with virtual point lights.
@@ -476,7 +481,7 @@ fn crosscheck(args: CrosscheckArgs) -> Result<ExitCode> {
         let bvh = accel::build(Backend::Bvh, &scene)?;
         let report = crosscheck::run(&scene, embree.as_ref(), bvh.as_ref(), &crosscheck::Options { spp: args.scene.spp });
         say!("{} vs {} on {}", report.backends[0], report.backends[1], scene.source.display());
-        print!("{}", report.table());
+        emit(format_args!("{}", report.table()));
         for d in report.examples.iter().filter(|d| d.verdict == crosscheck::Verdict::Unexplained).take(5) {
             say!("unexplained: {d:?}");
         }
@@ -593,7 +598,7 @@ fn bench_methods(args: BenchMethodsArgs) -> Result<ExitCode> {
         let tracer = accel::build(args.backend, &scene)?;
         let result =
             manylights::bench::run_methods(&scene, tracer.as_ref(), &args.methods, &settings)?;
-        print!("{}", result.table());
+        emit(format_args!("{}", result.table()));
         write_json(&args.json, &result)?;
         Ok(ExitCode::SUCCESS)
     })
@@ -664,7 +669,7 @@ fn bench_tracers(args: BenchTracersArgs) -> Result<ExitCode> {
         args.repeats,
         args.shadow_per_point,
     )?;
-    print!("{}", result.table());
+    emit(format_args!("{}", result.table()));
     write_json(&args.json, &result)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -133,17 +133,13 @@ pub fn members(
         .collect();
     let (top, rest) = lit.split_at(probes);
     let top_row: f64 = top.iter().map(|&(c, _, _)| c as f64).sum();
-    // The lit columns near the planes: (column, V̂), and the row's sum of V̂ · U over them.
-    let grazing: Vec<(u32, f64)> = lit
+    // The lit columns near the planes, and the row's sum of V̂ · U over them.
+    let grazing: Vec<(f32, u32, f64)> = lit
         .iter()
-        .filter(|&&(_, j, _)| near[j as usize])
-        .map(|&(_, j, v)| (j, v))
+        .copied()
+        .filter(|&(_, j, _)| near[j as usize])
         .collect();
-    let grazing_row: f64 = lit
-        .iter()
-        .filter(|&&(_, j, _)| near[j as usize])
-        .map(|&(c, _, _)| c as f64)
-        .sum();
+    let grazing_row: f64 = grazing.iter().map(|&(c, _, _)| c as f64).sum();
     let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
@@ -161,7 +157,7 @@ pub fn members(
             out.push(Member::Apart);
             continue;
         }
-        let grazing_own: f64 = grazing.iter().map(|&(j, v)| own_luminance(j) * v).sum();
+        let grazing_own: f64 = grazing.iter().map(|&(_, j, v)| own_luminance(j) * v).sum();
         if differ <= OWN_SHARE as f64 * top_row
             && (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance
         {
