@@ -100,6 +100,19 @@ impl Receiver {
         let d2 = box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2);
         luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i * cos_j / d2
     }
+
+    /// [`bound`](Self::bound) with every cosine and the lobe taken as 1: the node's intensity
+    /// through the BRDF's peak over the distance to its box, a fifth of the work. Never below
+    /// `bound` in floating point too: each factor it drops is at most 1 there, and rounding is
+    /// monotone, so it may stand for `bound` where it is already small enough.
+    #[inline]
+    pub fn peak_bound(&self, node: &Node, d_min2: f32) -> f32 {
+        let peak = luminance(node.intensity * (self.diffuse + self.glossy));
+        if node.kind == VplKind::Directional {
+            return peak;
+        }
+        peak / box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2)
+    }
 }
 
 /// What bounds need of a cluster of gather points (a node of a gather tree).
@@ -187,6 +200,7 @@ pub(crate) mod tests {
         let mut checked = 0;
         let mut leaves = 0;
         let mut tightest = 0.0f32;
+        let mut looser = 0;
         for trial in 0..300 {
             let normal = sample_sphere(r.next_f32(), r.next_f32());
             let mut wo = sample_sphere(r.next_f32(), r.next_f32());
@@ -207,6 +221,9 @@ pub(crate) mod tests {
             let rec = Receiver::new(&gp, m);
             for node in &tree.nodes {
                 let b = rec.bound(node, d_min2);
+                let peak = rec.peak_bound(node, d_min2);
+                assert!(b <= peak, "trial {trial}: bound {b} > peak bound {peak}");
+                looser += usize::from(peak > b);
                 // The node's whole intensity on each of its VPLs in turn: the bound must hold
                 // for the representative estimate, whichever VPL represents the node.
                 for &v in &tree.order[node.first as usize..(node.first + node.count) as usize] {
@@ -235,6 +252,8 @@ pub(crate) mod tests {
         }
         assert!(checked > 1_000_000, "{checked}");
         assert_eq!(leaves, 300 * vpls.len());
+        // The peak bound drops the angles: looser at most nodes.
+        assert!(looser > 300 * tree.nodes.len() / 2, "{looser}");
         // Not vacuous: some estimates come close to their bounds.
         assert!(tightest > 0.5, "{tightest}");
     }

@@ -78,6 +78,17 @@ impl<'a> CutPoint<'a> {
         }
     }
 
+    /// [`bound`](Self::bound) with the angles and the lobe taken as 1 ([`Receiver::peak_bound`]):
+    /// never below it, at a fraction of its cost.
+    pub(crate) fn peak_bound(&self, id: u32) -> f32 {
+        let node = self.tree.node(id);
+        if node.is_leaf() {
+            0.0
+        } else {
+            self.receiver.peak_bound(node, self.ctx.shading.d_min2)
+        }
+    }
+
     /// Node `id`'s estimate and error bound, tracing a shadow ray unless the parent's
     /// visibility of the same representative (`inherited`: representative, visible) applies.
     pub(crate) fn evaluate(

@@ -288,14 +288,22 @@ pub fn refine_rows(
         // Whether a key is above ε_row × the row's total (a NaN key is not).
         let above = |key: f32| key > bar;
         let point = CutPoint::new(ctx, tree, &matrix.points[i]);
-        // The nodes whose loose bound is above it get their exact bound now: where none is
-        // above it either, the refinement would only tighten them and stop, so no heap.
+        // The nodes whose loose bound is above it get their exact bound now (or their peak
+        // bound, where that is not): where none is above it either, the refinement would only
+        // tighten them and stop, so no heap.
         keys.clear();
         keys.extend_from_slice(&loose[(i / BLOCK) * n..][..n]);
         exact.fill(false);
         let mut split_any = false;
         for (j, key) in keys.iter_mut().enumerate() {
             if above(*key) {
+                // The peak bound first: where it is not above the bar either, it stands for
+                // the exact one, which is then found only if the bar falls below it.
+                let peak = point.peak_bound(nodes[j]);
+                if !above(peak) {
+                    *key = peak;
+                    continue;
+                }
                 *key = point.bound(nodes[j]);
                 exact[j] = true;
                 split_any |= above(*key) && *key > 0.0;
