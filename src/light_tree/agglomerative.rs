@@ -43,7 +43,8 @@ fn union_theta(a: &Cluster, b: &Cluster) -> f32 {
     if theta_d + a.theta <= b.theta {
         return b.theta;
     }
-    (0.5 * (a.theta + theta_d + b.theta)).min(PI)
+    // Summed so that (a, b) and (b, a) round alike: each pair's cost is found once.
+    (0.5 * ((a.theta + b.theta) + theta_d)).min(PI)
 }
 
 fn merge_cost(a: &Cluster, b: &Cluster, kind: VplKind, c: f32) -> f32 {
@@ -149,6 +150,21 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
         .collect();
     while clusters.len() > 1 {
         let n = clusters.len();
+        // The cost of each pair within the window, once: `ahead[i][k]` merges i with i + k + 1
+        // (the cost is symmetric, so i's search reads its neighbours behind it from theirs).
+        let ahead: Vec<[f32; WINDOW]> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                std::array::from_fn(|k| {
+                    let j = i + k + 1;
+                    if j < n {
+                        merge_cost(&clusters[i], &clusters[j], kind, c)
+                    } else {
+                        f32::INFINITY
+                    }
+                })
+            })
+            .collect();
         let partner: Vec<usize> = (0..n)
             .into_par_iter()
             .map(|i| {
@@ -158,7 +174,8 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
                     if j == i {
                         continue;
                     }
-                    let cost = merge_cost(&clusters[i], &clusters[j], kind, c);
+                    let (near, far) = (i.min(j), i.max(j));
+                    let cost = ahead[near][far - near - 1];
                     // Ties go to the nearer index, then the lower: deterministic and symmetric.
                     let better = cost < best.0
                         || (cost == best.0 && (j.abs_diff(i), j) < (best.1.abs_diff(i), best.1));
