@@ -102,9 +102,9 @@ impl Receiver {
     }
 
     /// [`bound`](Self::bound) with every cosine and the lobe taken as 1: the node's intensity
-    /// through the BRDF's peak over the distance to its box, a fifth of the work. Never below
-    /// `bound` in floating point too: each factor it drops is at most 1 there, and rounding is
-    /// monotone, so it may stand for `bound` where it is already small enough.
+    /// through the BRDF's peak over the distance to its box, with none of the angles' frames.
+    /// Never below `bound` in floating point too (each factor it drops is at most 1 there, and
+    /// rounding is monotone), so it may stand for `bound` where it is already small enough.
     #[inline]
     pub fn peak_bound(&self, node: &Node, d_min2: f32) -> f32 {
         let peak = luminance(node.intensity * (self.diffuse + self.glossy));

@@ -26,12 +26,16 @@
 //! 0.13 and 0.15. Then a row whose largest loose bound is within ε_row of its total (the
 //! shading's sum, corrected for those rays) is left as it is. Otherwise the nodes whose loose
 //! bound is above ε_row × the total get their own bound at the row, and a row none of whose own
-//! bounds is above it is left too. The others start their cut from these keys: the nodes above
-//! the threshold in the heap, the others held out of it with the rest of the row's total
-//! ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are
-//! read only if the total falls far enough for one of them to be split), and a loose key left
-//! is tightened only when it is the largest ([`BoundedCut::refine_deferred`]), so that the
-//! splits are those of the exact bounds. Copying every refined row's entries into row order
+//! bounds is above it is left too. A node's peak bound
+//! ([`peak_bound`](crate::light_tree::bounds::Receiver::peak_bound): no angles) comes first,
+//! and where it is not above the bar it stands for the exact bound: at 100k VPLs, α 0.02,
+//! ε_row 0.03 it did so for 52 % of the exact bounds on the many small lights, 33 % on the
+//! glossy floor and 40 % on the slats, with the same images. The others start their cut from
+//! these keys: the nodes above the threshold in the heap, the others held out of it with the
+//! rest of the row's total ([`BoundedCut::hold_deferred`]; their entries, a walk across the
+//! column-major matrix, are read only if the total falls far enough for one of them to be
+//! split), and a loose key left is tightened only when it is the largest
+//! ([`BoundedCut::refine_deferred`]), so that the splits are those of the exact bounds. Copying every refined row's entries into row order
 //! instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this
 //! way, 0.20 of 1.17 s (three interleaved runs).
 
