@@ -35,9 +35,10 @@
 //! rest of the row's total ([`BoundedCut::hold_deferred`]; their entries, a walk across the
 //! column-major matrix, are read only if the total falls far enough for one of them to be
 //! split), and a loose key left is tightened only when it is the largest
-//! ([`BoundedCut::refine_deferred`]), so that the splits are those of the exact bounds. Copying every refined row's entries into row order
-//! instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this
-//! way, 0.20 of 1.17 s (three interleaved runs).
+//! ([`BoundedCut::refine_deferred`]), so that the splits are those of the exact bounds.
+//! Copying every refined row's entries into row order instead took 0.36 s of the Cornell box's
+//! 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this way, 0.20 of 1.17 s (three interleaved
+//! runs).
 
 use glam::{DVec3, Vec3};
 
