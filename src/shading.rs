@@ -105,12 +105,6 @@ pub fn lobe_peak(m: &Material) -> Vec3 {
     }
 }
 
-/// The BRDF's largest value over all directions, per channel: k_d/π + k_s (n + 2)/2π.
-#[inline]
-pub fn brdf_peak(m: &Material) -> Vec3 {
-    diffuse_part(m) + lobe_peak(m)
-}
-
 /// The BRDF `f_r(ω_o, ω_i)` for unit `n`, `wo`, `wi` on the same side.
 #[inline]
 pub fn brdf(m: &Material, n: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {

@@ -5,7 +5,11 @@
 //! the least angle between the box and the receiver's normal (and mirror direction, for the
 //! Phong lobe), and the least angle between the box and the node's normal cone. Visibility is
 //! bounded by 1. [`GatherCluster`] does the same for a cluster of receivers (Multidimensional
-//! Lightcuts), from the two boxes and cones.
+//! Lightcuts, the blocks of a slice's rows), from the two boxes and cones, with a cone of the
+//! receivers' mirror directions for the Phong lobe. Each is an upper bound of the entries, but
+//! not of each other: a cluster's bound may come out below its member's own `Receiver::bound`
+//! (the angle bounds work in different frames; on a near-mirror lobe the difference is raised to
+//! the exponent), so where both are known the least of them is the bound.
 
 use glam::Vec3;
 
@@ -21,6 +25,11 @@ use crate::vpl::VplKind;
 fn box_distance2(a_lo: Vec3, a_hi: Vec3, b_lo: Vec3, b_hi: Vec3) -> f32 {
     let gap = (b_lo - a_hi).max(a_lo - b_hi).max(Vec3::ZERO);
     gap.length_squared()
+}
+
+/// The mirror direction of `wo` about `n`.
+fn mirror(n: Vec3, wo: Vec3) -> Vec3 {
+    2.0 * n.dot(wo) * n - wo
 }
 
 /// What bounds need of one gather point.
@@ -46,7 +55,7 @@ pub struct Receiver {
 impl Receiver {
     /// The receiver of gather point `gp` with material `m`.
     pub fn new(gp: &GatherPoint, m: &Material) -> Self {
-        let wr = 2.0 * gp.normal.dot(gp.wo) * gp.normal - gp.wo;
+        let wr = mirror(gp.normal, gp.wo);
         Self {
             x: gp.position,
             n: gp.normal,
@@ -115,7 +124,8 @@ impl Receiver {
     }
 }
 
-/// What bounds need of a cluster of gather points (a node of a gather tree).
+/// What bounds need of a cluster of gather points (a node of a gather tree, or a block of a
+/// slice's rows).
 #[derive(Clone, Copy, Debug)]
 pub struct GatherCluster {
     /// Bounding box of the positions.
@@ -124,29 +134,73 @@ pub struct GatherCluster {
     pub hi: Vec3,
     /// Bounding cone of the normals.
     pub cone: Cone,
-    /// Per channel, the largest k_d/π + k_s (n + 2)/2π over the members (the Phong lobe is
-    /// bounded by its peak: the mirror directions of a cluster are not bounded).
-    pub brdf_max: Vec3,
+    /// Per channel, the largest k_d/π over the members.
+    pub diffuse_max: Vec3,
+    /// Per channel, the largest Phong peak k_s (n + 2)/2π over the members (zero where none is
+    /// glossy).
+    pub glossy_max: Vec3,
+    /// Bounding cone of the glossy members' mirror directions (meaningless where none is).
+    pub mirror: Cone,
+    /// The smallest Phong exponent of the glossy members: `cos^n ≤ cos^n_min` for cosines in
+    /// [0, 1], so the lobe is bounded by the mirror cone's least angle to the node.
+    pub ns_min: f32,
 }
 
 impl GatherCluster {
+    /// The cluster of the single gather point `gp` with material `m`.
+    pub fn point(gp: &GatherPoint, m: &Material) -> Self {
+        let glossy = lobe_peak(m);
+        Self {
+            lo: gp.position,
+            hi: gp.position,
+            cone: Cone::direction(gp.normal),
+            diffuse_max: diffuse_part(m),
+            glossy_max: glossy,
+            mirror: Cone::direction(mirror(gp.normal, gp.wo)),
+            ns_min: if glossy.max_element() > 0.0 {
+                m.ns
+            } else {
+                f32::INFINITY
+            },
+        }
+    }
+
+    /// Whether a member is glossy.
+    fn is_glossy(&self) -> bool {
+        self.glossy_max.max_element() > 0.0
+    }
+
     /// The cluster of the points of `a` and of `b`: the union of their boxes and cones, the
-    /// larger BRDF peak.
+    /// larger BRDF parts, the union of the glossy members' mirror cones.
     pub fn union(a: Self, b: Self) -> Self {
+        let mirror = match (a.is_glossy(), b.is_glossy()) {
+            (true, true) => Cone::union(a.mirror, b.mirror),
+            (true, false) => a.mirror,
+            _ => b.mirror,
+        };
         Self {
             lo: a.lo.min(b.lo),
             hi: a.hi.max(b.hi),
             cone: Cone::union(a.cone, b.cone),
-            brdf_max: a.brdf_max.max(b.brdf_max),
+            diffuse_max: a.diffuse_max.max(b.diffuse_max),
+            glossy_max: a.glossy_max.max(b.glossy_max),
+            mirror,
+            ns_min: a.ns_min.min(b.ns_min),
         }
     }
 
     /// Upper bound of the luminance of `U_ij` over every gather point i of the cluster and
     /// every VPL j of `node` (visibility bounded by 1).
     pub fn bound(&self, node: &Node, d_min2: f32) -> f32 {
-        let peak = luminance(node.intensity * self.brdf_max);
+        let glossy = self.is_glossy();
         if node.kind == VplKind::Directional {
-            return peak * max_cos_cone_cone(&self.cone, &node.cone);
+            let lobe = if glossy {
+                max_cos_cone_cone(&self.mirror, &node.cone).powf(self.ns_min)
+            } else {
+                0.0
+            };
+            let brdf = self.diffuse_max + self.glossy_max * lobe;
+            return luminance(node.intensity * brdf) * max_cos_cone_cone(&self.cone, &node.cone);
         }
         // Vectors from any gather point to any VPL lie in [L.lo − G.hi, L.hi − G.lo].
         let (lo, hi) = (node.lo - self.hi, node.hi - self.lo);
@@ -158,8 +212,14 @@ impl GatherCluster {
             VplKind::Oriented => max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo),
             _ => 1.0,
         };
+        let lobe = if glossy {
+            max_cos_cone_box(&self.mirror, lo, hi).powf(self.ns_min)
+        } else {
+            0.0
+        };
+        let brdf = self.diffuse_max + self.glossy_max * lobe;
         let d2 = box_distance2(node.lo, node.hi, self.lo, self.hi).max(d_min2);
-        peak * cos_i * cos_j / d2
+        luminance(node.intensity * brdf) * cos_i * cos_j / d2
     }
 }
 
@@ -262,28 +322,43 @@ pub(crate) mod tests {
     fn cluster_bounds_hold_for_every_pair() {
         let vpls = box_vpls(300, 12);
         let tree = LightTree::build(&vpls, Builder::TopDown, 1.7, 0);
-        let m = Material {
-            name: "g".into(),
-            kd: Vec3::new(0.6, 0.1, 0.05),
-            ks: Vec3::new(0.1, 0.3, 0.1),
-            ns: 10.0,
-            ke: Vec3::ZERO,
-        };
+        // A broad lobe and a near-mirror one (the glossy floor's).
+        let materials = [
+            Material {
+                name: "g".into(),
+                kd: Vec3::new(0.6, 0.1, 0.05),
+                ks: Vec3::new(0.1, 0.3, 0.1),
+                ns: 10.0,
+                ke: Vec3::ZERO,
+            },
+            Material {
+                name: "mirror".into(),
+                kd: Vec3::splat(0.1),
+                ks: Vec3::splat(0.8),
+                ns: 300.0,
+                ke: Vec3::ZERO,
+            },
+        ];
         let mut r = Rng::new(6, Domain::Method, 0);
         let d_min2 = 0.01;
-        let mut worst_tightest = f32::INFINITY;
-        for _ in 0..100 {
+        let mut worst_tightest = [f32::INFINITY; 2];
+        for trial in 0..200 {
+            let m = &materials[trial % 2];
             // A small cluster of gather points around a random spot with similar normals.
             let centre = Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
             let axis = sample_sphere(r.next_f32(), r.next_f32());
+            let view = sample_sphere(r.next_f32(), r.next_f32());
             let points: Vec<GatherPoint> = (0..6)
                 .map(|_| {
                     let n = (axis + 0.3 * sample_sphere(r.next_f32(), r.next_f32())).normalize();
+                    // Views within a cone about one direction: a cone of mirror directions.
+                    let wo = (n + 0.5 * view + 0.2 * sample_sphere(r.next_f32(), r.next_f32()))
+                        .normalize();
                     GatherPoint {
                         position: centre
                             + 0.05 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()),
                         normal: n,
-                        wo: n,
+                        wo,
                         material: 0,
                         prim: 0,
                         pixel: 0,
@@ -292,23 +367,14 @@ pub(crate) mod tests {
                     }
                 })
                 .collect();
-            let mut cone = Cone::direction(points[0].normal);
-            let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
-            for p in &points {
-                cone = Cone::union(cone, Cone::direction(p.normal));
-                lo = lo.min(p.position);
-                hi = hi.max(p.position);
-            }
-            let brdf = m.kd / std::f32::consts::PI + m.ks * (12.0 / (2.0 * std::f32::consts::PI));
-            let g = GatherCluster {
-                lo,
-                hi,
-                cone,
-                brdf_max: brdf,
-            };
+            let g = points[1..]
+                .iter()
+                .fold(GatherCluster::point(&points[0], m), |c, p| {
+                    GatherCluster::union(c, GatherCluster::point(p, m))
+                });
             // Not vacuous: over the leaves, the best pair comes within a small factor of
-            // its bound (the cluster's extent, cone and BRDF peak loosen it, but not
-            // without limit).
+            // its bound (the cluster's extent, cones and BRDF parts loosen it, but not
+            // without limit), the near-mirror lobe's too.
             let mut tightest = 0.0f32;
             for node in &tree.nodes {
                 let b = g.bound(node, d_min2);
@@ -319,7 +385,7 @@ pub(crate) mod tests {
                         ..vpls[v as usize]
                     };
                     for p in &points {
-                        let u = luminance(unshadowed(p, &m, &as_rep, d_min2));
+                        let u = luminance(unshadowed(p, m, &as_rep, d_min2));
                         assert!(u <= b * (1.0 + 1e-4) + 1e-7, "U = {u} > bound {b}");
                         if node.count == 1 {
                             tightest = tightest.max(u / b.max(1e-30));
@@ -327,8 +393,11 @@ pub(crate) mod tests {
                     }
                 }
             }
-            worst_tightest = worst_tightest.min(tightest);
+            worst_tightest[trial % 2] = worst_tightest[trial % 2].min(tightest);
         }
-        assert!(worst_tightest > 0.1, "{worst_tightest}");
+        assert!(
+            worst_tightest.iter().all(|&t| t > 0.1),
+            "{worst_tightest:?}"
+        );
     }
 }

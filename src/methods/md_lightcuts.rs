@@ -14,8 +14,9 @@
 //! (`--light-tree`), gather points per pixel (`--spp`).
 //!
 //! Deviations from the paper: gather trees split positions at the median of the longest axis
-//! (the paper builds them like light trees); a gather cluster bounds the Phong lobe by its
-//! peak; the pixel estimate is spread over the pixel's gather points in proportion to their
+//! (the paper builds them like light trees); a gather cluster bounds the Phong lobe with a cone
+//! of its members' mirror directions and their least exponent
+//! ([`GatherCluster`](crate::light_tree::bounds::GatherCluster)); the pixel estimate is spread over the pixel's gather points in proportion to their
 //! weights, so that the film sees per-point radiance like every other method.
 
 use std::time::Instant;
@@ -30,10 +31,9 @@ use crate::config::CutParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
 use crate::light_tree::bounds::{GatherCluster, Receiver};
-use crate::light_tree::cone::Cone;
 use crate::light_tree::{LightTree, NONE};
 use crate::rng::{Domain, Rng};
-use crate::shading::{brdf_peak, shadow_ray, unshadowed};
+use crate::shading::{shadow_ray, unshadowed};
 use crate::stats::Phase;
 use crate::vpl::VplKind;
 
@@ -95,12 +95,7 @@ fn build_gather(
     if idx.len() == 1 {
         let p = &points[idx[0] as usize];
         nodes.push(GatherNode {
-            bounds: GatherCluster {
-                lo: p.position,
-                hi: p.position,
-                cone: Cone::direction(p.normal),
-                brdf_max: brdf_peak(&ctx.scene.materials[p.material as usize]),
-            },
+            bounds: GatherCluster::point(p, &ctx.scene.materials[p.material as usize]),
             strength: p.weight,
             rep: idx[0],
             children: [NONE; 2],
@@ -122,13 +117,10 @@ fn build_gather(
             .then(a.cmp(&b))
     });
     let mid = idx.len() / 2;
+    let first = &points[idx[0] as usize];
     nodes.push(GatherNode {
-        bounds: GatherCluster {
-            lo,
-            hi,
-            cone: Cone::SPHERE,
-            brdf_max: Vec3::ZERO,
-        },
+        // A placeholder: the union of the children's, below.
+        bounds: GatherCluster::point(first, &ctx.scene.materials[first.material as usize]),
         strength: 0.0,
         rep: NONE,
         children: [NONE; 2],

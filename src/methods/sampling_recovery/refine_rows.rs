@@ -13,8 +13,8 @@
 //! predicted one is not reused: it is traced). The row's radiance is the refined cut's sum.
 //!
 //! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
-//! node's bound over the block's box of points, cone of normals and BRDF peak
-//! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks of
+//! node's bound over the block's box of points, cone of normals, BRDF parts and cone of mirror
+//! directions ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks of
 //! 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
 //! VPLs, defaults; blocks of 8, 10.8 M), found from a first pass over super-blocks of 64 rows
 //! ([`block_bounds`]). First, though, the guessed entries are traced whose family's guessed U
@@ -35,7 +35,14 @@
 //! rest of the row's total ([`BoundedCut::hold_deferred`]; their entries, a walk across the
 //! column-major matrix, are read only if the total falls far enough for one of them to be
 //! split), and a loose key left is tightened only when it is the largest
-//! ([`BoundedCut::refine_deferred`]), so that the splits are those of the exact bounds.
+//! ([`BoundedCut::refine_deferred`]). A key tightened is the least of the loose one and the
+//! row's own: both bound every entry of the node at the row, and the block's can be the tighter
+//! (see [`bounds`](crate::light_tree::bounds)). The cone of mirror directions (before it, a
+//! block bounded the Phong lobe by its peak) took the nodes bounded at the rows on the glossy
+//! floor at 100k VPLs, α 0.02, ε_row 0.03 from 1.96 M to 1.39 M, and their own bounds from
+//! 1.32 M to 0.83 M; the row refinement took 0.29–0.33 s on one thread against 0.33–0.39 s
+//! (four interleaved pairs), with the same images there, on the many small lights and the slats
+//! at 1 spp, and on the glossy floor at 8 spp.
 //! Copying every refined row's entries into row order instead took 0.36 s of the Cornell box's
 //! 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this way, 0.20 of 1.17 s (three interleaved
 //! runs).
@@ -51,43 +58,32 @@ use super::separation::Separated;
 use super::shade::visibility;
 use crate::light_tree::LightTree;
 use crate::light_tree::bounds::GatherCluster;
-use crate::light_tree::cone::Cone;
 use crate::methods::Context;
 use crate::methods::lightcuts::CutPoint;
 use crate::methods::refine::{BoundedCut, Estimate, Ranked};
 use crate::scene::Material;
-use crate::shading::brdf_peak;
 
 /// Rows per block of the loose bounds.
 pub const BLOCK: usize = 8;
 
-/// Margin of a loose bound over the exact ones it bounds, for the rounding of their different
-/// formulas.
+/// Margin of a loose bound for its rounding: it stands for the rows' own bounds, computed by
+/// other formulas.
 const LOOSE_MARGIN: f32 = 1.0 + 1e-4;
 
 /// Blocks per super-block: the loose bounds' first pass, over 64 rows.
 const SUPER: usize = 8;
 
-/// The bounds' cluster of the gather points `points`: their box, cone of normals and BRDF peak.
+/// The bounds' cluster of the gather points `points`: their box, cone of normals, BRDF parts
+/// and cone of mirror directions.
 fn cluster_of(points: &[GatherPoint], materials: &[Material]) -> GatherCluster {
-    let mut cluster = GatherCluster {
-        lo: Vec3::INFINITY,
-        hi: Vec3::NEG_INFINITY,
-        cone: Cone::direction(points[0].normal),
-        brdf_max: Vec3::ZERO,
-    };
-    for gp in points {
-        cluster.lo = cluster.lo.min(gp.position);
-        cluster.hi = cluster.hi.max(gp.position);
-        cluster.cone = Cone::union(cluster.cone, Cone::direction(gp.normal));
-        let m = &materials[gp.material as usize];
-        cluster.brdf_max = cluster.brdf_max.max(brdf_peak(m));
-    }
-    cluster
+    let point = |gp: &GatherPoint| GatherCluster::point(gp, &materials[gp.material as usize]);
+    points[1..].iter().fold(point(&points[0]), |c, gp| {
+        GatherCluster::union(c, point(gp))
+    })
 }
 
 /// Per block of [`BLOCK`] rows of `points`, per node of `nodes` (the columns): an upper bound
-/// of the node's bound at each of the block's rows (0 for a leaf), row-major by block.
+/// of the node's entries at each of the block's rows (0 for a leaf), row-major by block.
 ///
 /// A node is first bounded over a super-block of [`SUPER`] blocks. Where that bound is within
 /// the smallest of its rows' `bars` (ε_row × the row's total), no row of it could split the
@@ -309,7 +305,9 @@ pub fn refine_rows(
                     *key = peak;
                     continue;
                 }
-                *key = point.bound(nodes[j]);
+                // The least of the two: each bounds every entry of the node at the row, by
+                // different formulas (the block's cones can be the tighter).
+                *key = point.bound(nodes[j]).min(*key);
                 exact[j] = true;
                 split_any |= above(*key) && *key > 0.0;
             }
@@ -346,7 +344,7 @@ pub fn refine_rows(
                 // A node of the slice's cut not yet bounded at this row (split nodes' children
                 // are evaluated exactly).
                 let j = column_of(top.id)?;
-                (!std::mem::replace(&mut exact[j], true)).then(|| point.bound(top.id))
+                (!std::mem::replace(&mut exact[j], true)).then(|| point.bound(top.id).min(top.key))
             },
             |top| {
                 splits += 1;
@@ -392,19 +390,99 @@ mod tests {
     use super::*;
     use crate::light_tree::bounds::Receiver;
     use crate::light_tree::bounds::tests::coloured_materials;
+    use crate::light_tree::cone::Cone;
     use crate::light_tree::tests::box_vpls;
     use crate::light_tree::{Builder, LightTree};
     use crate::rng::{Domain, Rng};
+    use crate::shading::unshadowed;
+    use crate::vpl::Vpl;
     use crate::warp::sample_sphere;
 
-    /// Every key bounds the node's exact bound at every row of its block; and a key above the
-    /// smallest bar of its block's rows is that block's own bound, not the super-block's (a
-    /// super-block bound that stood in above a row's bar would make the row bound its nodes
-    /// at the row more often, or skip nothing, for no other change).
-    #[test]
-    fn loose_keys_bound_every_row_and_stand_in_only_below_the_bars() {
+    /// Check `block_bounds` of `points` at every row: every key bounds the node's entries at
+    /// every row of its block; and a key above the smallest bar of its
+    /// block's rows is that block's own bound, not the super-block's (a super-block bound that
+    /// stood in above a row's bar would make the row bound its nodes at the row more often, or
+    /// skip nothing, for no other change). Returns the keys that stood in, the blocks' own, and
+    /// the own keys below the bound of the block's cluster with the glossy lobe at its peak
+    /// (mirror cone the whole sphere).
+    fn check_loose_keys(
+        points: &[GatherPoint],
+        materials: &[Material],
+        r: &mut Rng,
+    ) -> (usize, usize, usize) {
         let vpls = box_vpls(400, 3);
         let tree = LightTree::build(&vpls, Builder::Agglomerative, 1.7, 0);
+        let nodes: Vec<u32> = (0..tree.nodes.len() as u32).collect();
+        let d_min2 = 0.01;
+        // Bars spread over each row's range of bounds, so that both branches are taken.
+        let bars: Vec<f32> = points
+            .iter()
+            .map(|gp| {
+                let rec = Receiver::new(gp, &materials[gp.material as usize]);
+                let top = tree
+                    .nodes
+                    .iter()
+                    .fold(0.0f32, |a, node| a.max(rec.bound(node, d_min2)));
+                top * 10f32.powf(-3.0 * r.next_f32())
+            })
+            .collect();
+        let keys = block_bounds(points, materials, &tree, &nodes, d_min2, &bars);
+        let n = nodes.len();
+        assert_eq!(keys.len(), points.len().div_ceil(BLOCK) * n);
+        let (mut stood_in, mut own, mut below_peak) = (0, 0, 0);
+        for (b, block) in points.chunks(BLOCK).enumerate() {
+            let cluster = cluster_of(block, materials);
+            let at_peak = GatherCluster {
+                mirror: Cone::SPHERE,
+                ..cluster
+            };
+            let rows = b * BLOCK..b * BLOCK + block.len();
+            let bar = bars[rows.clone()]
+                .iter()
+                .fold(f32::INFINITY, |a, &x| a.min(x));
+            for (j, &id) in nodes.iter().enumerate() {
+                let node = tree.node(id);
+                let key = keys[b * n + j];
+                if node.is_leaf() {
+                    assert_eq!(key, 0.0);
+                    continue;
+                }
+                // The key bounds every entry the node stands for at every row of the block,
+                // whichever of its VPLs represents it (not always the row's own bound, which
+                // comes from other formulas and may be the looser).
+                for (gp, i) in block.iter().zip(rows.clone()) {
+                    let m = &materials[gp.material as usize];
+                    for &v in &tree.order[node.first as usize..][..node.count as usize] {
+                        let as_rep = Vpl {
+                            intensity: node.intensity,
+                            ..vpls[v as usize]
+                        };
+                        let u = luminance(unshadowed(gp, m, &as_rep, d_min2));
+                        assert!(
+                            u <= key + 1e-7,
+                            "row {i}, node {id}: key {key} < U {u} of VPL {v}"
+                        );
+                    }
+                }
+                let block_own = cluster.bound(node, d_min2) * LOOSE_MARGIN;
+                if key == block_own {
+                    own += 1;
+                    below_peak += usize::from(key < at_peak.bound(node, d_min2));
+                } else {
+                    assert!(
+                        key <= bar,
+                        "block {b}, node {id}: key {key} above the bar {bar}, not the block's {block_own}"
+                    );
+                    stood_in += 1;
+                }
+            }
+        }
+        (stood_in, own, below_peak)
+    }
+
+    /// Rows of random normals, diffuse and glossy: both kinds of key are taken.
+    #[test]
+    fn loose_keys_bound_every_row_and_stand_in_only_below_the_bars() {
         let materials = coloured_materials();
         let mut r = Rng::new(2, Domain::Method, 0);
         // 150 rows in patches of 10 along a walk (the kd order's coherence): 3 super-blocks,
@@ -428,61 +506,51 @@ mod tests {
                 }
             })
             .collect();
-        let nodes: Vec<u32> = (0..tree.nodes.len() as u32).collect();
-        let d_min2 = 0.01;
-        // Bars spread over each row's range of bounds, so that both branches are taken.
-        let bars: Vec<f32> = points
-            .iter()
-            .map(|gp| {
-                let rec = Receiver::new(gp, &materials[gp.material as usize]);
-                let top = tree
-                    .nodes
-                    .iter()
-                    .fold(0.0f32, |a, node| a.max(rec.bound(node, d_min2)));
-                top * 10f32.powf(-3.0 * r.next_f32())
-            })
-            .collect();
-        let keys = block_bounds(&points, &materials, &tree, &nodes, d_min2, &bars);
-        let n = nodes.len();
-        assert_eq!(keys.len(), points.len().div_ceil(BLOCK) * n);
-        let (mut stood_in, mut own) = (0, 0);
-        for (b, block) in points.chunks(BLOCK).enumerate() {
-            let cluster = cluster_of(block, &materials);
-            let rows = b * BLOCK..b * BLOCK + block.len();
-            let bar = bars[rows.clone()]
-                .iter()
-                .fold(f32::INFINITY, |a, &x| a.min(x));
-            for (j, &id) in nodes.iter().enumerate() {
-                let node = tree.node(id);
-                let key = keys[b * n + j];
-                if node.is_leaf() {
-                    assert_eq!(key, 0.0);
-                    continue;
-                }
-                for (gp, i) in block.iter().zip(rows.clone()) {
-                    let exact =
-                        Receiver::new(gp, &materials[gp.material as usize]).bound(node, d_min2);
-                    assert!(
-                        key >= exact,
-                        "row {i}, node {id}: key {key} < bound {exact}"
-                    );
-                }
-                let block_own = cluster.bound(node, d_min2) * LOOSE_MARGIN;
-                if key == block_own {
-                    own += 1;
-                } else {
-                    assert!(
-                        key <= bar,
-                        "block {b}, node {id}: key {key} above the bar {bar}, not the block's {block_own}"
-                    );
-                    stood_in += 1;
-                }
-            }
-        }
+        let (stood_in, own, _) = check_loose_keys(&points, &materials, &mut r);
         assert!(
             stood_in > 100 && own > 100,
             "{stood_in} stood in, {own} own"
         );
+    }
+
+    /// A near-mirror floor seen from one eye (the glossy floor's Ks 0.8, Ns 300): the blocks'
+    /// mirror directions are close, and their cone keeps many keys below the lobe's peak, still
+    /// bounding every row's entries.
+    #[test]
+    fn a_mirror_floors_keys_bound_every_row_below_the_lobes_peak() {
+        let materials = [Material {
+            name: "floor".into(),
+            kd: Vec3::splat(0.1),
+            ks: Vec3::splat(0.8),
+            ns: 300.0,
+            ke: Vec3::ZERO,
+        }];
+        let mut r = Rng::new(4, Domain::Method, 0);
+        let eye = Vec3::new(0.5, 0.6, -1.5);
+        // A 12 × 12 grid on the floor y = 0.05, rows in scanline order.
+        let points: Vec<GatherPoint> = (0..144)
+            .map(|i| {
+                let position = Vec3::new(
+                    0.1 + 0.07 * (i % 12) as f32,
+                    0.05,
+                    0.1 + 0.07 * (i / 12) as f32,
+                );
+                GatherPoint {
+                    position,
+                    normal: Vec3::Y,
+                    wo: (eye - position).normalize(),
+                    material: 0,
+                    prim: 0,
+                    pixel: 0,
+                    weight: 1.0,
+                    offset: 0.0,
+                }
+            })
+            .collect();
+        let (stood_in, own, below_peak) = check_loose_keys(&points, &materials, &mut r);
+        assert!(own > 100, "{stood_in} stood in, {own} own");
+        // 962 of 2450 when written.
+        assert!(below_peak > own / 4, "{below_peak} of {own} below the peak");
     }
 
     /// A guessed entry is checked when its family's guessed U at its row exceeds the row's
