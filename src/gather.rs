@@ -210,8 +210,22 @@ pub fn view_bounds(scene: &Scene, tracer: &dyn Tracer) -> Bounds {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// A gather point of pixel 0 at `position` with `normal`, `wo` and `material`, weight 1.
+    pub(crate) fn point_at(position: Vec3, normal: Vec3, wo: Vec3, material: u32) -> GatherPoint {
+        GatherPoint {
+            position,
+            normal,
+            wo,
+            material,
+            prim: 0,
+            pixel: 0,
+            weight: 1.0,
+            offset: 0.0,
+        }
+    }
 
     #[test]
     fn offsets_are_stratified() {

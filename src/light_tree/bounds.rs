@@ -227,6 +227,7 @@ impl GatherCluster {
 pub(crate) mod tests {
     use super::*;
     use crate::color::luminance;
+    use crate::gather::tests::point_at;
     use crate::light_tree::tests::box_vpls;
     use crate::light_tree::{Builder, LightTree};
     use crate::rng::{Domain, Rng};
@@ -354,17 +355,8 @@ pub(crate) mod tests {
                     // Views within a cone about one direction: a cone of mirror directions.
                     let wo = (n + 0.5 * view + 0.2 * sample_sphere(r.next_f32(), r.next_f32()))
                         .normalize();
-                    GatherPoint {
-                        position: centre
-                            + 0.05 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()),
-                        normal: n,
-                        wo,
-                        material: 0,
-                        prim: 0,
-                        pixel: 0,
-                        weight: 1.0,
-                        offset: 0.0,
-                    }
+                    let offset = 0.05 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
+                    point_at(centre + offset, n, wo, 0)
                 })
                 .collect();
             let g = points[1..]

@@ -388,6 +388,7 @@ pub fn refine_rows(
 mod tests {
     use super::super::matrix::tests::NoTracer;
     use super::*;
+    use crate::gather::tests::point_at;
     use crate::light_tree::bounds::Receiver;
     use crate::light_tree::bounds::tests::coloured_materials;
     use crate::light_tree::cone::Cone;
@@ -535,16 +536,7 @@ mod tests {
                     0.05,
                     0.1 + 0.07 * (i / 12) as f32,
                 );
-                GatherPoint {
-                    position,
-                    normal: Vec3::Y,
-                    wo: (eye - position).normalize(),
-                    material: 0,
-                    prim: 0,
-                    pixel: 0,
-                    weight: 1.0,
-                    offset: 0.0,
-                }
+                point_at(position, Vec3::Y, (eye - position).normalize(), 0)
             })
             .collect();
         let (stood_in, own, below_peak) = check_loose_keys(&points, &materials, &mut r);
