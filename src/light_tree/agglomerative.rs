@@ -64,8 +64,8 @@ fn merge_cost(a: &Cluster, b: &Cluster, kind: VplKind, c: f32) -> f32 {
     metric(lum, diag2, &cone, c)
 }
 
-/// The union of two clusters, recorded as a new raw node.
-fn merge(a: &Cluster, b: &Cluster, children: &mut Vec<[u32; 2]>) -> Cluster {
+/// The union of two clusters, as raw node `raw`.
+fn union(a: &Cluster, b: &Cluster, raw: u32) -> Cluster {
     let cone = Cone::union(
         Cone {
             axis: a.axis,
@@ -76,8 +76,6 @@ fn merge(a: &Cluster, b: &Cluster, children: &mut Vec<[u32; 2]>) -> Cluster {
             cos_half: b.theta.cos(),
         },
     );
-    let raw = children.len() as u32;
-    children.push([a.raw, b.raw]);
     Cluster {
         raw,
         lum: a.lum + b.lum,
@@ -131,15 +129,16 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
         .map(|&i| (morton(key(&vpls[i as usize]), lo, inv), i))
         .collect();
     keyed.par_sort_unstable();
+    // The leaves are raw nodes 0..n in Morton order.
+    children.extend(keyed.iter().map(|&(_, i)| [NONE, i]));
     let mut clusters: Vec<Cluster> = keyed
-        .iter()
-        .map(|&(_, i)| {
+        .par_iter()
+        .enumerate()
+        .map(|(raw, &(_, i))| {
             let v = &vpls[i as usize];
-            let raw = children.len() as u32;
-            children.push([NONE, i]);
             let cone = leaf_cone(v);
             Cluster {
-                raw,
+                raw: raw as u32,
                 lum: luminance(v.intensity),
                 lo: v.position,
                 hi: v.position,
@@ -148,11 +147,20 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
             }
         })
         .collect();
+    // Reused across rounds (the first round's are the largest).
+    let mut ahead: Vec<[f32; WINDOW]> = Vec::with_capacity(clusters.len());
+    let mut partner: Vec<usize> = Vec::with_capacity(clusters.len());
+    let mut next: Vec<Cluster> = Vec::with_capacity(clusters.len());
+    // Per cluster of a round: the raw id of the merge it leads, NONE where it is kept as it
+    // is, GONE where it is merged into the cluster before it.
+    const GONE: u32 = NONE - 1;
+    let mut fate: Vec<u32> = Vec::with_capacity(clusters.len());
+    let mut kept: Vec<usize> = Vec::with_capacity(clusters.len());
     while clusters.len() > 1 {
         let n = clusters.len();
         // The cost of each pair within the window, once: `ahead[i][k]` merges i with i + k + 1
         // (the cost is symmetric, so i's search reads its neighbours behind it from theirs).
-        let ahead: Vec<[f32; WINDOW]> = (0..n)
+        (0..n)
             .into_par_iter()
             .map(|i| {
                 std::array::from_fn(|k| {
@@ -164,48 +172,61 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
                     }
                 })
             })
-            .collect();
-        let partner: Vec<usize> = (0..n)
+            .collect_into_vec(&mut ahead);
+        // Each cluster's best partner: the least cost, ties to the nearer index, then the
+        // lower. Candidates are visited in that order of (distance, index), so that a later
+        // one wins only with a strictly smaller cost: deterministic and symmetric.
+        (0..n)
             .into_par_iter()
             .map(|i| {
-                let (from, to) = (i.saturating_sub(WINDOW), (i + WINDOW).min(n - 1));
                 let mut best = (f32::INFINITY, usize::MAX);
-                for j in from..=to {
-                    if j == i {
-                        continue;
+                for d in 1..=WINDOW {
+                    if let Some(j) = i.checked_sub(d) {
+                        let cost = ahead[j][d - 1];
+                        if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
+                            best = (cost, j);
+                        }
                     }
-                    let (near, far) = (i.min(j), i.max(j));
-                    let cost = ahead[near][far - near - 1];
-                    // Ties go to the nearer index, then the lower: deterministic and symmetric.
-                    let better = cost < best.0
-                        || (cost == best.0 && (j.abs_diff(i), j) < (best.1.abs_diff(i), best.1));
-                    if better {
-                        best = (cost, j);
+                    if i + d < n {
+                        let cost = ahead[i][d - 1];
+                        if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
+                            best = (cost, i + d);
+                        }
                     }
                 }
                 best.1
             })
-            .collect();
-        let mut next = Vec::with_capacity(n);
-        let mut gone = vec![false; n];
-        for i in 0..n {
-            if gone[i] {
-                continue;
+            .collect_into_vec(&mut partner);
+        // Mutual best partners merge, the left one's place taking the union; raw ids in the
+        // order of the left ones, as a pass from left to right would give them.
+        let mutual = |i: usize| partner[i] < n && partner[partner[i]] == i;
+        fate.clear();
+        fate.extend((0..n).map(|i| match mutual(i) {
+            true if partner[i] > i => {
+                let raw = children.len() as u32;
+                children.push([clusters[i].raw, clusters[partner[i]].raw]);
+                raw
             }
-            let j = partner[i];
-            if j > i && partner[j] == i {
-                gone[j] = true;
-                next.push(merge(&clusters[i], &clusters[j], &mut children));
-            } else {
-                next.push(clusters[i]);
-            }
-        }
-        if next.len() == n {
+            true => GONE,
+            false => NONE,
+        }));
+        if fate.iter().all(|&f| f == NONE) {
             // No mutual pair (cannot happen with exact arithmetic): merge the first two.
-            next[0] = merge(&next[0], &next[1], &mut children);
-            next.remove(1);
+            let raw = children.len() as u32;
+            children.push([clusters[0].raw, clusters[1].raw]);
+            fate[0] = raw;
+            fate[1] = GONE;
+            partner[0] = 1;
         }
-        clusters = next;
+        kept.clear();
+        kept.extend((0..n).filter(|&i| fate[i] != GONE));
+        kept.par_iter()
+            .map(|&i| match fate[i] {
+                NONE => clusters[i],
+                raw => union(&clusters[i], &clusters[partner[i]], raw),
+            })
+            .collect_into_vec(&mut next);
+        std::mem::swap(&mut clusters, &mut next);
     }
     RawTree {
         root: clusters[0].raw,
