@@ -26,6 +26,8 @@ use glam::Vec3;
 pub use cone::Cone;
 use cone::ConeFrame;
 
+use rayon::prelude::*;
+
 use crate::color::luminance;
 use crate::rng::{Domain, Rng};
 use crate::vpl::{Vpl, VplKind};
@@ -144,6 +146,138 @@ pub(crate) struct RawTree {
     pub root: u32,
 }
 
+/// Nodes per subtree of `raw`, by raw id (found without recursion: trees may be deep).
+fn subtree_sizes(raw: &RawTree) -> Vec<u32> {
+    let mut sizes = vec![0u32; raw.children.len()];
+    // Post-order: a node is sized when it comes off the stack the second time.
+    let mut stack = vec![(raw.root, false)];
+    while let Some((r, children_done)) = stack.pop() {
+        let [a, b] = raw.children[r as usize];
+        if a == NONE {
+            sizes[r as usize] = 1;
+        } else if children_done {
+            sizes[r as usize] = 1 + sizes[a as usize] + sizes[b as usize];
+        } else {
+            stack.push((r, true));
+            stack.push((b, false));
+            stack.push((a, false));
+        }
+    }
+    sizes
+}
+
+/// Both sides of a node need this many nodes for its subtrees to be laid out in parallel.
+const PARALLEL_NODES: u32 = 4096;
+
+/// What [`LightTree::append`] lays a raw tree out with.
+struct Layout<'a> {
+    raw: &'a RawTree,
+    sizes: &'a [u32],
+    vpls: &'a [Vpl],
+    seed: u64,
+}
+
+impl Layout<'_> {
+    /// Lay the subtree of raw node `r` out in pre-order into `nodes` (its slice, node id `id`
+    /// first) and its leaves' VPLs into `order` (from leaf position `first`).
+    fn fill(&self, r: u32, nodes: &mut [Node], order: &mut [u32], id: u32, first: u32) {
+        let [a, b] = self.raw.children[r as usize];
+        let (size_a, size_b) = if a == NONE {
+            (0, 0)
+        } else {
+            (self.sizes[a as usize], self.sizes[b as usize])
+        };
+        if size_a < PARALLEL_NODES || size_b < PARALLEL_NODES {
+            self.fill_serial(r, nodes, order, id, first);
+            return;
+        }
+        let (head, rest) = nodes.split_at_mut(1);
+        let (left, right) = rest.split_at_mut(size_a as usize);
+        // A full binary tree of k nodes has (k + 1) / 2 leaves.
+        let leaves_a = size_a.div_ceil(2);
+        let (order_a, order_b) = order.split_at_mut(leaves_a as usize);
+        let (id_a, id_b) = (id + 1, id + 1 + size_a);
+        rayon::join(
+            || self.fill(a, left, order_a, id_a, first),
+            || self.fill(b, right, order_b, id_b, first + leaves_a),
+        );
+        head[0] = self.internal(id, [id_a, id_b], &left[0], &right[0]);
+    }
+
+    /// [`fill`](Self::fill) on one thread, without recursion: ids in pre-order from a stack,
+    /// then the internal nodes from their children, last id first.
+    fn fill_serial(&self, r: u32, nodes: &mut [Node], order: &mut [u32], id: u32, first: u32) {
+        let mut next = 0usize;
+        let mut leaves = 0usize;
+        let mut stack = vec![(r, NONE, 0usize)];
+        while let Some((r, parent, side)) = stack.pop() {
+            let at = next;
+            next += 1;
+            if parent != NONE {
+                nodes[parent as usize].children[side] = id + at as u32;
+            }
+            let [a, b] = self.raw.children[r as usize];
+            if a == NONE {
+                let v = &self.vpls[b as usize];
+                order[leaves] = b;
+                nodes[at] = Node {
+                    intensity: v.intensity,
+                    lo: v.position,
+                    hi: v.position,
+                    cone: leaf_cone(v),
+                    frame: ConeFrame::new(&leaf_cone(v)),
+                    kind: v.kind,
+                    rep: b,
+                    children: [NONE; 2],
+                    first: first + leaves as u32,
+                    count: 1,
+                };
+                leaves += 1;
+            } else {
+                nodes[at].first = first + leaves as u32;
+                // Right pushed first so that the left child is visited (and numbered) first.
+                stack.push((b, at as u32, 1));
+                stack.push((a, at as u32, 0));
+            }
+        }
+        // Children have larger ids than their parents: fill internal nodes in reverse.
+        for at in (0..next).rev() {
+            let [a, b] = nodes[at].children;
+            if a == NONE {
+                continue;
+            }
+            let (na, nb) = (nodes[(a - id) as usize], nodes[(b - id) as usize]);
+            nodes[at] = self.internal(id + at as u32, [a, b], &na, &nb);
+        }
+    }
+
+    /// Internal node `id` with children `children`, `na` and `nb`: their sums and the union of
+    /// their bounds; its representative is `na`'s with probability I_a / (I_a + I_b)
+    /// (luminance), from the stream keyed by its id.
+    fn internal(&self, id: u32, children: [u32; 2], na: &Node, nb: &Node) -> Node {
+        let cone = Cone::union(na.cone, nb.cone);
+        let (la, lb) = (na.lum(), nb.lum());
+        let mut rng = Rng::new(self.seed, Domain::LightTree, id as u64);
+        let u = rng.next_f32() * (la + lb);
+        Node {
+            intensity: na.intensity + nb.intensity,
+            lo: na.lo.min(nb.lo),
+            hi: na.hi.max(nb.hi),
+            cone,
+            frame: ConeFrame::new(&cone),
+            kind: na.kind,
+            rep: if la + lb > 0.0 && u >= la {
+                nb.rep
+            } else {
+                na.rep
+            },
+            children,
+            first: na.first,
+            count: na.count + nb.count,
+        }
+    }
+}
+
 /// The Lightcuts metric of a cluster: `I · (diag² + c² (1 − cos θ)²)`.
 pub(crate) fn metric(lum: f32, diag2: f32, cone: &Cone, c: f32) -> f32 {
     let one_minus_cos = 1.0 - cone.cos_half;
@@ -180,95 +314,53 @@ impl LightTree {
                 Builder::Agglomerative => agglomerative::build(vpls, &members, c),
                 Builder::TopDown => top_down::build(vpls, &members, c),
             };
-            let root = tree.append(vpls, &raw);
+            let root = tree.append(vpls, &raw, seed);
             tree.roots.push(root);
         }
-        tree.choose_representatives(seed);
         tree
     }
 
-    /// Append a raw tree in depth-first pre-order, computing each node's sums and bounds.
-    fn append(&mut self, vpls: &[Vpl], raw: &RawTree) -> u32 {
+    /// Append a raw tree in depth-first pre-order, computing each node's sums, bounds and
+    /// representative (keyed by `seed` and the node's id). Subtrees on both sides of a node
+    /// with at least [`PARALLEL_NODES`] nodes each are laid out in parallel, into disjoint
+    /// slices; each node is made from its children alone, so the result does not depend on
+    /// the thread count.
+    fn append(&mut self, vpls: &[Vpl], raw: &RawTree, seed: u64) -> u32 {
         let root = self.nodes.len() as u32;
-        // Pre-order: reserve a slot when first seen, fill in on the way back up.
-        let mut stack = vec![(raw.root, NONE, 0usize)];
-        while let Some((r, parent, side)) = stack.pop() {
-            let id = self.nodes.len() as u32;
-            if parent != NONE {
-                self.nodes[parent as usize].children[side] = id;
-            }
-            let [a, b] = raw.children[r as usize];
-            let placeholder = Node {
-                intensity: Vec3::ZERO,
-                lo: Vec3::INFINITY,
-                hi: Vec3::NEG_INFINITY,
-                cone: Cone::SPHERE,
-                frame: ConeFrame::default(),
-                kind: VplKind::Oriented,
-                rep: NONE,
-                children: [NONE; 2],
-                first: self.order.len() as u32,
-                count: 0,
-            };
-            self.nodes.push(placeholder);
-            if a == NONE {
-                let v = &vpls[b as usize];
-                self.order.push(b);
-                self.nodes[id as usize] = Node {
-                    intensity: v.intensity,
-                    lo: v.position,
-                    hi: v.position,
-                    cone: leaf_cone(v),
-                    frame: ConeFrame::new(&leaf_cone(v)),
-                    kind: v.kind,
-                    rep: b,
-                    count: 1,
-                    ..placeholder
-                };
-            } else {
-                // Right pushed first so that the left child is visited (and numbered) first.
-                stack.push((b, id, 1));
-                stack.push((a, id, 0));
-            }
-        }
-        // Children have larger ids than their parents: fill internal nodes in reverse.
-        for id in (root as usize..self.nodes.len()).rev() {
-            let [a, b] = self.nodes[id].children;
-            if a == NONE {
-                continue;
-            }
-            let (na, nb) = (self.nodes[a as usize], self.nodes[b as usize]);
-            let n = &mut self.nodes[id];
-            n.intensity = na.intensity + nb.intensity;
-            n.lo = na.lo.min(nb.lo);
-            n.hi = na.hi.max(nb.hi);
-            n.cone = Cone::union(na.cone, nb.cone);
-            n.frame = ConeFrame::new(&n.cone);
-            n.kind = na.kind;
-            n.first = na.first;
-            n.count = na.count + nb.count;
-        }
+        let first = self.order.len() as u32;
+        let sizes = subtree_sizes(raw);
+        let count = sizes[raw.root as usize] as usize;
+        // Written in parallel: the pages are first touched by the threads that fill them.
+        let blank = Node {
+            intensity: Vec3::ZERO,
+            lo: Vec3::INFINITY,
+            hi: Vec3::NEG_INFINITY,
+            cone: Cone::SPHERE,
+            frame: ConeFrame::default(),
+            kind: VplKind::Oriented,
+            rep: NONE,
+            children: [NONE; 2],
+            first: 0,
+            count: 0,
+        };
+        self.nodes
+            .par_extend((0..count).into_par_iter().map(|_| blank));
+        self.order
+            .par_extend((0..count.div_ceil(2)).into_par_iter().map(|_| NONE));
+        let at = Layout {
+            raw,
+            sizes: &sizes,
+            vpls,
+            seed,
+        };
+        at.fill(
+            raw.root,
+            &mut self.nodes[root as usize..],
+            &mut self.order[first as usize..],
+            root,
+            first,
+        );
         root
-    }
-
-    /// Representatives bottom-up: a node takes its left child's with probability
-    /// I_left / (I_left + I_right) (luminance), from the stream keyed by its id.
-    fn choose_representatives(&mut self, seed: u64) {
-        for id in (0..self.nodes.len()).rev() {
-            let [a, b] = self.nodes[id].children;
-            if a == NONE {
-                continue;
-            }
-            let (na, nb) = (self.nodes[a as usize], self.nodes[b as usize]);
-            let (la, lb) = (na.lum(), nb.lum());
-            let mut rng = Rng::new(seed, Domain::LightTree, id as u64);
-            let u = rng.next_f32() * (la + lb);
-            self.nodes[id].rep = if la + lb > 0.0 && u >= la {
-                nb.rep
-            } else {
-                na.rep
-            };
-        }
     }
 
     /// Number of VPLs.
