@@ -575,4 +575,46 @@ pub(crate) mod tests {
             assert_eq!(a.order, b.order);
         }
     }
+
+    /// The layout by subtrees in parallel is the one-thread layout, node for node, on a tree
+    /// big enough that the root's subtrees are laid out in parallel.
+    #[test]
+    fn the_parallel_layout_is_the_serial_one() {
+        let vpls: Vec<Vpl> = box_vpls(30_000, 9)
+            .into_iter()
+            .filter(|v| v.kind == VplKind::Oriented)
+            .collect();
+        let members: Vec<u32> = (0..vpls.len() as u32).collect();
+        let raw = agglomerative::build(&vpls, &members, 1.7);
+        let sizes = subtree_sizes(&raw);
+        let [a, b] = raw.children[raw.root as usize];
+        assert!(
+            sizes[a as usize] >= PARALLEL_NODES && sizes[b as usize] >= PARALLEL_NODES,
+            "the root's subtrees have {} and {} nodes",
+            sizes[a as usize],
+            sizes[b as usize]
+        );
+        let mut parallel = LightTree {
+            nodes: Vec::new(),
+            roots: Vec::new(),
+            order: Vec::new(),
+            c: 1.7,
+        };
+        let root = parallel.append(&vpls, &raw, 5);
+        parallel.roots.push(root);
+        parallel.validate(&vpls).unwrap();
+        let mut nodes = parallel.nodes.clone();
+        let mut order = parallel.order.clone();
+        nodes.fill(parallel.nodes[1]);
+        order.fill(NONE);
+        let layout = Layout {
+            raw: &raw,
+            sizes: &sizes,
+            vpls: &vpls,
+            seed: 5,
+        };
+        layout.fill_serial(raw.root, &mut nodes, &mut order, 0, 0);
+        assert_eq!(nodes, parallel.nodes);
+        assert_eq!(order, parallel.order);
+    }
 }
