@@ -13,11 +13,11 @@
 //! Parameters: ε = 0.02 (`--epsilon`), cut cap 1000 (`--max-cut`), light tree builder
 //! (`--light-tree`), gather points per pixel (`--spp`).
 //!
-//! Deviations from the paper: gather trees split positions at the median of the longest axis
-//! (the paper builds them like light trees); a gather cluster bounds the Phong lobe with a cone
-//! of its members' mirror directions and their least exponent
-//! ([`GatherCluster`](crate::light_tree::bounds::GatherCluster)); the pixel estimate is spread over the pixel's gather points in proportion to their
-//! weights, so that the film sees per-point radiance like every other method.
+//! Deviations from the paper: gather trees split positions at the median of the longest axis (the
+//! paper builds them like light trees); a gather cluster bounds the Phong lobe with a cone of its
+//! members' mirror directions and their least exponent ([`GatherCluster`]); the pixel estimate is
+//! spread over the pixel's gather points in proportion to their weights, so that the film sees
+//! per-point radiance like every other method.
 
 use std::time::Instant;
 

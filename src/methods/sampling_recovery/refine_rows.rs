@@ -12,40 +12,37 @@
 //! the child sharing its parent's representative where the parent's visibility was traced (a
 //! predicted one is not reused: it is traced). The row's radiance is the refined cut's sum.
 //!
-//! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each
-//! node's bound over the block's box of points, cone of normals, BRDF parts and cone of mirror
-//! directions ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks of
-//! 16 rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k
-//! VPLs, defaults; blocks of 8, 10.8 M), found from a first pass over super-blocks of 64 rows
-//! ([`block_bounds`]). First, though, the guessed entries are traced whose family's guessed U
-//! (the columns that stand for one node of Eq. 2's cut, see [`SliceCut`](super::cut::SliceCut))
-//! exceeds ε_row × their row's total, found column by column and traced in one batch
-//! ([`verify`]): checked by their own U alone, the columns that the cut split for the probe
-//! rows left worst pixels of 0.29 and 0.54 on the many small lights (128², 10k VPLs, α 0.01,
-//! ε_row 0.02 and 0.03) where the family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone
-//! 0.13 and 0.15. Then a row whose largest loose bound is within ε_row of its total (the
-//! shading's sum, corrected for those rays) is left as it is. Otherwise the nodes whose loose
-//! bound is above ε_row × the total get their own bound at the row, and a row none of whose own
-//! bounds is above it is left too. A node's peak bound
-//! ([`peak_bound`](crate::light_tree::bounds::Receiver::peak_bound): no angles) comes first,
-//! and where it is not above the bar it stands for the exact bound: at 100k VPLs, α 0.02,
-//! ε_row 0.03 it did so for 52 % of the exact bounds on the many small lights, 33 % on the
-//! glossy floor and 40 % on the slats, with the same images. The others start their cut from
-//! these keys: the nodes above the threshold in the heap, the others held out of it with the
-//! rest of the row's total ([`BoundedCut::hold_deferred`]; their entries, a walk across the
-//! column-major matrix, are read only if the total falls far enough for one of them to be
-//! split), and a loose key left is tightened only when it is the largest
-//! ([`BoundedCut::refine_deferred`]). A key tightened is the least of the loose one and the
-//! row's own: both bound every entry of the node at the row, and the block's can be the tighter
-//! (see [`bounds`](crate::light_tree::bounds)). The cone of mirror directions (before it, a
-//! block bounded the Phong lobe by its peak) took the nodes bounded at the rows on the glossy
-//! floor at 100k VPLs, α 0.02, ε_row 0.03 from 1.96 M to 1.39 M, and their own bounds from
-//! 1.32 M to 0.83 M; the row refinement took 0.29–0.33 s on one thread against 0.33–0.39 s
-//! (four interleaved pairs), with the same images there, on the many small lights and the slats
-//! at 1 spp, and on the glossy floor at 8 spp.
-//! Copying every refined row's entries into row order instead took 0.36 s of the Cornell box's
-//! 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3; this way, 0.20 of 1.17 s (three interleaved
-//! runs).
+//! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each node's
+//! bound over the block's box of points, cone of normals, BRDF parts and cone of mirror directions
+//! ([`GatherCluster`], Multidimensional Lightcuts' bound), an 8th of the evaluations (blocks of 16
+//! rows left 15.6 M exact bounds to evaluate at the rows on the Cornell box at 256², 10k VPLs,
+//! defaults; blocks of 8, 10.8 M), found from a first pass over super-blocks of 64 rows
+//! ([`block_bounds`]). First, though, the guessed entries are traced whose family's guessed U (the
+//! columns that stand for one node of Eq. 2's cut, see [`SliceCut`](super::cut::SliceCut)) exceeds
+//! ε_row × their row's total, found column by column and traced in one batch ([`verify`]): checked
+//! by their own U alone, the columns that the cut split for the probe rows left worst pixels of
+//! 0.29 and 0.54 on the many small lights (128², 10k VPLs, α 0.01, ε_row 0.02 and 0.03) where the
+//! family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone 0.13 and 0.15. Then a row whose
+//! largest loose bound is within ε_row of its total (the shading's sum, corrected for those rays)
+//! is left as it is. Otherwise the nodes whose loose bound is above ε_row × the total get their own
+//! bound at the row, and a row none of whose own bounds is above it is left too. A node's peak
+//! bound ([`peak_bound`](crate::light_tree::bounds::Receiver::peak_bound): no angles) comes first,
+//! and where it is not above the bar it stands for the exact bound: at 100k VPLs, α 0.02, ε_row
+//! 0.03 it did so for 52 % of the exact bounds on the many small lights, 33 % on the glossy floor
+//! and 40 % on the slats, with the same images. The others start their cut from these keys: the
+//! nodes above the threshold in the heap, the others held out of it with the rest of the row's
+//! total ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are
+//! read only if the total falls far enough for one of them to be split), and a loose key left is
+//! tightened only when it is the largest ([`BoundedCut::refine_deferred`]). A key tightened is the
+//! least of the loose one and the row's own: both bound every entry of the node at the row, and the
+//! block's can be the tighter (see [`bounds`](crate::light_tree::bounds)). The cone of mirror
+//! directions (before it, a block bounded the Phong lobe by its peak) took the nodes bounded at the
+//! rows on the glossy floor at 100k VPLs, α 0.02, ε_row 0.03 from 1.96 M to 1.39 M, and their own
+//! bounds from 1.32 M to 0.83 M; the row refinement took 0.29–0.33 s on one thread against
+//! 0.33–0.39 s (four interleaved pairs), with the same images there, on the many small lights and
+//! the slats at 1 spp, and on the glossy floor at 8 spp. Copying every refined row's entries into
+//! row order instead took 0.36 s of the Cornell box's 1.33 s at 256², 10k VPLs, α 0.006, ε_row 0.3;
+//! this way, 0.20 of 1.17 s (three interleaved runs).
 
 use glam::{DVec3, Vec3};
 
@@ -400,10 +397,10 @@ mod tests {
     use crate::warp::sample_sphere;
 
     /// Check `block_bounds` of `points` at every row: every key bounds the node's entries at
-    /// every row of its block; and a key above the smallest bar of its
-    /// block's rows is that block's own bound, not the super-block's (a super-block bound that
-    /// stood in above a row's bar would make the row bound its nodes at the row more often, or
-    /// skip nothing, for no other change). Returns the keys that stood in, the blocks' own, and
+    /// every row of its block; and a key above the smallest bar of its block's rows is that
+    /// block's own bound, not the super-block's (a super-block bound that stood in above a row's
+    /// bar would make the row bound its nodes at the row more often, or skip nothing, for no
+    /// other change). Returns the keys that stood in, the blocks' own, and
     /// the own keys below the bound of the block's cluster with the glossy lobe at its peak
     /// (mirror cone the whole sphere).
     fn check_loose_keys(
