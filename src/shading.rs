@@ -122,6 +122,12 @@ pub struct Bsdf {
     lobe: Option<(Vec3, f32, f32, Vec3)>,
 }
 
+/// The mirror direction of `wo` about unit `n`: the axis of the Phong lobe.
+#[inline]
+pub fn mirror(n: Vec3, wo: Vec3) -> Vec3 {
+    2.0 * n.dot(wo) * n - wo
+}
+
 impl Bsdf {
     /// Material `m` at unit normal `n`, seen from `wo`.
     #[inline]
@@ -130,7 +136,7 @@ impl Bsdf {
             diffuse: diffuse_part(m),
             lobe: m
                 .is_glossy()
-                .then(|| (m.ks, lobe_norm(m.ns), m.ns, 2.0 * n.dot(wo) * n - wo)),
+                .then(|| (m.ks, lobe_norm(m.ns), m.ns, mirror(n, wo))),
         }
     }
 

@@ -180,18 +180,17 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
             .into_par_iter()
             .map(|i| {
                 let mut best = (f32::INFINITY, usize::MAX);
+                let mut consider = |cost: f32, j: usize| {
+                    if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
+                        best = (cost, j);
+                    }
+                };
                 for d in 1..=WINDOW {
                     if let Some(j) = i.checked_sub(d) {
-                        let cost = ahead[j][d - 1];
-                        if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
-                            best = (cost, j);
-                        }
+                        consider(ahead[j][d - 1], j);
                     }
                     if i + d < n {
-                        let cost = ahead[i][d - 1];
-                        if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
-                            best = (cost, i + d);
-                        }
+                        consider(ahead[i][d - 1], i + d);
                     }
                 }
                 best.1

@@ -18,18 +18,13 @@ use super::cone::{AxisFrame, Cone, max_cos_cone_box, max_cos_cone_box_in, max_co
 use crate::color::luminance;
 use crate::gather::GatherPoint;
 use crate::scene::Material;
-use crate::shading::{diffuse_part, lobe_peak};
+use crate::shading::{diffuse_part, lobe_peak, mirror};
 use crate::vpl::VplKind;
 
 /// Squared distance between boxes `[a_lo, a_hi]` and `[b_lo, b_hi]`.
 fn box_distance2(a_lo: Vec3, a_hi: Vec3, b_lo: Vec3, b_hi: Vec3) -> f32 {
     let gap = (b_lo - a_hi).max(a_lo - b_hi).max(Vec3::ZERO);
     gap.length_squared()
-}
-
-/// The mirror direction of `wo` about `n`.
-fn mirror(n: Vec3, wo: Vec3) -> Vec3 {
-    2.0 * n.dot(wo) * n - wo
 }
 
 /// What bounds need of one gather point.

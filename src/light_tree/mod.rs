@@ -219,13 +219,14 @@ impl Layout<'_> {
             let [a, b] = self.raw.children[r as usize];
             if a == NONE {
                 let v = &self.vpls[b as usize];
+                let cone = leaf_cone(v);
                 order[leaves] = b;
                 nodes[at] = Node {
                     intensity: v.intensity,
                     lo: v.position,
                     hi: v.position,
-                    cone: leaf_cone(v),
-                    frame: ConeFrame::new(&leaf_cone(v)),
+                    cone,
+                    frame: ConeFrame::new(&cone),
                     kind: v.kind,
                     rep: b,
                     children: [NONE; 2],
@@ -234,7 +235,6 @@ impl Layout<'_> {
                 };
                 leaves += 1;
             } else {
-                nodes[at].first = first + leaves as u32;
                 // Right pushed first so that the left child is visited (and numbered) first.
                 stack.push((b, at as u32, 1));
                 stack.push((a, at as u32, 0));

@@ -60,7 +60,7 @@ use crate::gather::GatherPoint;
 use crate::offset::{spawn_ray, surface_point};
 use crate::rng::{Domain, Rng};
 use crate::scene::{Material, Scene};
-use crate::shading::{brdf, direction_to, shadow_ray, unshadowed};
+use crate::shading::{brdf, direction_to, mirror, shadow_ray, unshadowed};
 use crate::stats::Phase;
 use crate::vpl::{self, Vpl};
 use crate::warp::{Discrete, sample_cosine};
@@ -140,10 +140,10 @@ fn lobe_probabilities(m: &Material) -> (f32, f32) {
     }
 }
 
-/// The mirror direction of `wo` about `n` (the axis of the Phong lobe).
+/// The mirror direction of `wo` about `n` (the axis of the Phong lobe), normalised.
 #[inline]
 fn reflect(n: Vec3, wo: Vec3) -> Vec3 {
-    (2.0 * n.dot(wo) * n - wo).normalize()
+    mirror(n, wo).normalize()
 }
 
 /// Density (per solid angle) with which [`sample_brdf`] picks `wi` at vertex `x`.

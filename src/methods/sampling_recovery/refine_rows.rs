@@ -400,9 +400,9 @@ mod tests {
     /// every row of its block; and a key above the smallest bar of its block's rows is that
     /// block's own bound, not the super-block's (a super-block bound that stood in above a row's
     /// bar would make the row bound its nodes at the row more often, or skip nothing, for no
-    /// other change). Returns the keys that stood in, the blocks' own, and
-    /// the own keys below the bound of the block's cluster with the glossy lobe at its peak
-    /// (mirror cone the whole sphere).
+    /// other change). Returns the keys that stood in, the blocks' own, and the own keys below
+    /// the bound of the block's cluster with the glossy lobe at its peak (mirror cone the whole
+    /// sphere).
     fn check_loose_keys(
         points: &[GatherPoint],
         materials: &[Material],
@@ -492,16 +492,8 @@ mod tests {
                     centre += 0.2 * (Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) - 0.5);
                 }
                 let normal = sample_sphere(r.next_f32(), r.next_f32());
-                GatherPoint {
-                    position: centre + 0.02 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()),
-                    normal,
-                    wo: normal,
-                    material: (i / 37 % 2) as u32,
-                    prim: 0,
-                    pixel: 0,
-                    weight: 1.0,
-                    offset: 0.0,
-                }
+                let offset = 0.02 * Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
+                point_at(centre + offset, normal, normal, (i / 37 % 2) as u32)
             })
             .collect();
         let (stood_in, own, _) = check_loose_keys(&points, &materials, &mut r);
