@@ -47,13 +47,28 @@ fn union_theta(a: &Cluster, b: &Cluster) -> f32 {
     (0.5 * ((a.theta + b.theta) + theta_d)).min(PI)
 }
 
-fn merge_cost(a: &Cluster, b: &Cluster, kind: VplKind, c: f32) -> f32 {
+/// The union's intensity and squared diagonal (0 for directional lights, clustered by
+/// direction only).
+fn lum_diag2(a: &Cluster, b: &Cluster, kind: VplKind) -> (f32, f32) {
     let lum = a.lum + b.lum;
     let diag2 = if kind == VplKind::Directional {
         0.0
     } else {
         (a.hi.max(b.hi) - a.lo.min(b.lo)).length_squared()
     };
+    (lum, diag2)
+}
+
+/// The least [`merge_cost`] could be, without the cone's angles: `lum × diag²`, never above it
+/// in floating point either (the metric adds a term ≥ 0 to diag² before the product, and
+/// rounding is monotone).
+fn merge_floor(a: &Cluster, b: &Cluster, kind: VplKind) -> f32 {
+    let (lum, diag2) = lum_diag2(a, b, kind);
+    lum * diag2
+}
+
+fn merge_cost(a: &Cluster, b: &Cluster, kind: VplKind, c: f32) -> f32 {
+    let (lum, diag2) = lum_diag2(a, b, kind);
     if kind == VplKind::Omni {
         return lum * diag2;
     }
@@ -158,15 +173,15 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
     let mut kept: Vec<usize> = Vec::with_capacity(clusters.len());
     while clusters.len() > 1 {
         let n = clusters.len();
-        // The cost of each pair within the window, once: `ahead[i][k]` merges i with i + k + 1
-        // (the cost is symmetric, so i's search reads its neighbours behind it from theirs).
+        // The floor of each pair's cost within the window, once: `ahead[i][k]` merges i with
+        // i + k + 1 (symmetric, so i's search reads its neighbours behind it from theirs).
         (0..n)
             .into_par_iter()
             .map(|i| {
                 std::array::from_fn(|k| {
                     let j = i + k + 1;
                     if j < n {
-                        merge_cost(&clusters[i], &clusters[j], kind, c)
+                        merge_floor(&clusters[i], &clusters[j], kind)
                     } else {
                         f32::INFINITY
                     }
@@ -175,12 +190,21 @@ pub(crate) fn build(vpls: &[Vpl], members: &[u32], c: f32) -> RawTree {
             .collect_into_vec(&mut ahead);
         // Each cluster's best partner: the least cost, ties to the nearer index, then the
         // lower. Candidates are visited in that order of (distance, index), so that a later
-        // one wins only with a strictly smaller cost: deterministic and symmetric.
+        // one wins only with a strictly smaller cost: deterministic and symmetric. A candidate
+        // whose floor is not below the best cost so far cannot win, and its cost (the cones'
+        // angles) is not found: the same trees, the build of the many small lights' 100k VPLs
+        // 0.099–0.102 s on one thread against 0.112–0.115 s (least and median of six runs).
         (0..n)
             .into_par_iter()
             .map(|i| {
                 let mut best = (f32::INFINITY, usize::MAX);
-                let mut consider = |cost: f32, j: usize| {
+                let mut consider = |floor: f32, j: usize| {
+                    if best.1 != usize::MAX && floor >= best.0 {
+                        return;
+                    }
+                    // In index order, as the pair's other end finds it.
+                    let (a, b) = (i.min(j), i.max(j));
+                    let cost = merge_cost(&clusters[a], &clusters[b], kind, c);
                     if cost < best.0 || (best.1 == usize::MAX && cost == best.0) {
                         best = (cost, j);
                     }
