@@ -227,6 +227,94 @@ impl ShadingPoint {
     }
 }
 
+/// Many gather points as [`ShadingPoint::unshadowed`] sees them, their positions and normals
+/// in structure-of-arrays form: a column of a reduced matrix (one VPL against every row) with
+/// the direction, the cosines and the distance found for several rows at once (the loop
+/// vectorises: selects, no branches), then the diffuse rows' `U` from their BRDF and the glossy
+/// rows' one by one. The same operations in the same order as `unshadowed`, so the same values.
+pub struct ShadingRows {
+    points: Vec<ShadingPoint>,
+    position: [Vec<f32>; 3],
+    normal: [Vec<f32>; 3],
+    /// The rows with a Phong lobe.
+    glossy: Vec<u32>,
+    /// Per row, the geometry term of the current column (0 where `U` is 0).
+    geometry: Vec<f32>,
+}
+
+impl ShadingRows {
+    /// The rows `points`.
+    pub fn new(points: Vec<ShadingPoint>) -> Self {
+        let axis = |f: fn(&ShadingPoint) -> f32| points.iter().map(f).collect::<Vec<f32>>();
+        Self {
+            position: [
+                axis(|p| p.position.x),
+                axis(|p| p.position.y),
+                axis(|p| p.position.z),
+            ],
+            normal: [
+                axis(|p| p.normal.x),
+                axis(|p| p.normal.y),
+                axis(|p| p.normal.z),
+            ],
+            glossy: (0..points.len() as u32)
+                .filter(|&i| points[i as usize].bsdf.lobe.is_some())
+                .collect(),
+            geometry: vec![0.0; points.len()],
+            points,
+        }
+    }
+
+    /// Append [`ShadingPoint::unshadowed`] of every row for `vpl` to `out`, in row order.
+    pub fn unshadowed_into(&mut self, vpl: &Vpl, d_min2: f32, out: &mut Vec<Vec3>) {
+        let m = self.points.len();
+        let [x, y, z] = &self.position;
+        let [nx, ny, nz] = &self.normal;
+        let (x, y, z, nx, ny, nz) = (&x[..m], &y[..m], &z[..m], &nx[..m], &ny[..m], &nz[..m]);
+        let geometry = &mut self.geometry[..m];
+        let (p, vn) = (vpl.position, vpl.normal);
+        match vpl.kind {
+            VplKind::Directional => {
+                for i in 0..m {
+                    let cos_i = (nx[i] * vn.x + ny[i] * vn.y) + nz[i] * vn.z;
+                    geometry[i] = if cos_i <= 0.0 { 0.0 } else { cos_i };
+                }
+            }
+            kind => {
+                let oriented = kind == VplKind::Oriented;
+                for i in 0..m {
+                    let (dx, dy, dz) = (p.x - x[i], p.y - y[i], p.z - z[i]);
+                    let d2 = (dx * dx + dy * dy) + dz * dz;
+                    let len = d2.sqrt();
+                    let (wx, wy, wz) = (dx / len, dy / len, dz / len);
+                    let cos_i = (nx[i] * wx + ny[i] * wy) + nz[i] * wz;
+                    let cos_j = -((vn.x * wx + vn.y * wy) + vn.z * wz);
+                    let g = if oriented {
+                        cos_i * cos_j / d2.max(d_min2)
+                    } else {
+                        cos_i / d2.max(d_min2)
+                    };
+                    let zero = d2 == 0.0 || cos_i <= 0.0 || (oriented && cos_j <= 0.0);
+                    geometry[i] = if zero { 0.0 } else { g };
+                }
+            }
+        }
+        let start = out.len();
+        out.extend(
+            self.points
+                .iter()
+                .zip(geometry.iter())
+                .map(|(r, &g)| match g {
+                    0.0 => Vec3::ZERO,
+                    g => vpl.intensity * r.bsdf.diffuse * g,
+                }),
+        );
+        for &i in &self.glossy {
+            out[start + i as usize] = self.points[i as usize].unshadowed(vpl, d_min2);
+        }
+    }
+}
+
 /// The shadow ray from gather point `gp` to `vpl`: from the gather point's offset origin to the
 /// VPL's offset point (for a point light, its offset short of the light; for a directional
 /// VPL, to infinity).
@@ -310,6 +398,73 @@ mod tests {
         // Clamped when closer than d_min.
         let clamped = unshadowed(&gp(Vec3::Y), &m, &v, 9.0);
         assert!((clamped.x - expected * d2 / 9.0).abs() < 1e-6);
+    }
+
+    /// A column of rows gives every row's `unshadowed`, bit for bit: diffuse and glossy rows,
+    /// every kind of VPL, VPLs behind the rows, behind themselves, closer than d_min and at a
+    /// row's very position.
+    #[test]
+    fn a_column_of_rows_is_each_rows_unshadowed() {
+        let mut r = Rng::new(5, Domain::Method, 0);
+        let materials = [
+            Material::diffuse("d", Vec3::new(0.8, 0.5, 0.2)),
+            Material {
+                name: "g".into(),
+                kd: Vec3::splat(0.3),
+                ks: Vec3::splat(0.5),
+                ns: 40.0,
+                ke: Vec3::ZERO,
+            },
+        ];
+        let mut position = || Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 2.0 - 1.0;
+        let points: Vec<(Vec3, usize)> = (0..37).map(|i| (position(), i % 3 / 2)).collect();
+        let mut r = Rng::new(6, Domain::Method, 0);
+        let rows: Vec<ShadingPoint> = points
+            .iter()
+            .map(|&(position, mi)| {
+                let normal = sample_sphere(r.next_f32(), r.next_f32());
+                let g = GatherPoint {
+                    position,
+                    normal,
+                    wo: sample_sphere(r.next_f32(), r.next_f32()),
+                    ..gp(normal)
+                };
+                ShadingPoint::new(&g, &materials[mi])
+            })
+            .collect();
+        let mut column = ShadingRows::new(rows.clone());
+        let (mut nonzero, mut zero) = (0, 0);
+        for c in 0..300 {
+            let kind = [VplKind::Oriented, VplKind::Omni, VplKind::Directional][c % 3];
+            let vpl = Vpl {
+                // Every tenth VPL at a row's position.
+                position: match c % 10 {
+                    0 => points[c % points.len()].0,
+                    _ => Vec3::new(r.next_f32(), r.next_f32(), r.next_f32()) * 2.0 - 1.0,
+                },
+                normal: sample_sphere(r.next_f32(), r.next_f32()),
+                intensity: Vec3::new(1.0, 2.0, 3.0) * r.next_f32(),
+                kind,
+                offset: 0.0,
+            };
+            let mut out = Vec::new();
+            column.unshadowed_into(&vpl, 0.05, &mut out);
+            assert_eq!(out.len(), rows.len());
+            for (i, (got, row)) in out.iter().zip(&rows).enumerate() {
+                let want = row.unshadowed(&vpl, 0.05);
+                assert_eq!(
+                    got.to_array().map(f32::to_bits),
+                    want.to_array().map(f32::to_bits),
+                    "VPL {c}, row {i}: {got} against {want}"
+                );
+                *(if want == Vec3::ZERO {
+                    &mut zero
+                } else {
+                    &mut nonzero
+                }) += 1;
+            }
+        }
+        assert!(nonzero > 2000 && zero > 2000, "{nonzero} lit, {zero} not");
     }
 
     #[test]

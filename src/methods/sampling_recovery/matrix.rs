@@ -8,7 +8,7 @@ use glam::Vec3;
 use crate::accel::Tracer;
 use crate::color::luminance;
 use crate::gather::GatherPoint;
-use crate::shading::{ShadingPoint, shadow_ray};
+use crate::shading::{ShadingPoint, ShadingRows, shadow_ray};
 use crate::vpl::Vpl;
 
 /// What is known of an entry's visibility: one byte, the traced states 0b10 and 0b11 (the
@@ -101,19 +101,27 @@ impl<'a> Reduced<'a> {
             .iter()
             .map(|&id| tree.node(id).representative(vpls))
             .collect();
-        let receivers: Vec<ShadingPoint> = points
-            .iter()
-            .map(|p| ShadingPoint::new(p, &scene.materials[p.material as usize]))
-            .collect();
-        let mut u_rgb = Vec::with_capacity(m * n);
+        let mut receivers = ShadingRows::new(
+            points
+                .iter()
+                .map(|p| ShadingPoint::new(p, &scene.materials[p.material as usize]))
+                .collect(),
+        );
+        // Column by column, each column's luminances and states while its U is in cache.
+        let (mut u_rgb, mut u, mut state) = (
+            Vec::with_capacity(m * n),
+            Vec::with_capacity(m * n),
+            Vec::with_capacity(m * n),
+        );
         for c in &columns {
-            u_rgb.extend(receivers.iter().map(|r| r.unshadowed(c, d_min2)));
+            let start = u_rgb.len();
+            receivers.unshadowed_into(c, d_min2, &mut u_rgb);
+            u.extend(u_rgb[start..].iter().map(|&c| luminance(c)));
+            state.extend(u[start..].iter().map(|&v| match v > 0.0 {
+                true => Entry::Unknown,
+                false => Entry::Zero,
+            }));
         }
-        let u: Vec<f32> = u_rgb.iter().map(|&c| luminance(c)).collect();
-        let state = u
-            .iter()
-            .map(|&v| if v > 0.0 { Entry::Unknown } else { Entry::Zero })
-            .collect();
         Self {
             points,
             columns,
