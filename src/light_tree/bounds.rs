@@ -27,6 +27,15 @@ fn box_distance2(a_lo: Vec3, a_hi: Vec3, b_lo: Vec3, b_hi: Vec3) -> f32 {
     gap.length_squared()
 }
 
+/// A node's bound against a bar ([`Receiver::bound_against`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Staged {
+    /// The bound itself, as [`Receiver::bound`] gives it.
+    Exact(f32),
+    /// An upper bound of it that is at most the bar.
+    Below(f32),
+}
+
 /// What bounds need of one gather point.
 #[derive(Clone, Copy, Debug)]
 pub struct Receiver {
@@ -67,30 +76,61 @@ impl Receiver {
     /// by 1), with the geometry term clamped at `d_min2`. Colour is kept channel by channel
     /// until the end: the luminance of a product is not the product of luminances.
     pub fn bound(&self, node: &Node, d_min2: f32) -> f32 {
+        match self.stages(node, d_min2, |_| false) {
+            Staged::Exact(b) | Staged::Below(b) => b,
+        }
+    }
+
+    /// [`bound`](Self::bound) where it is above `bar`; where an upper bound of it found with
+    /// fewer of the angles is not, that one ([`Staged::Below`]): first the
+    /// [`peak_bound`](Self::peak_bound), then the peak times the angle at the receiver (the
+    /// factors left out, the emitter's angle and the lobe, are each at most 1, and rounding is
+    /// monotone, so it is never below `bound` in floating point either). For a cut that only
+    /// needs to know which nodes are above a bar: most of a row's nodes are not.
+    pub fn bound_against(&self, node: &Node, d_min2: f32, bar: f32) -> Staged {
+        // A NaN is not above the bar.
+        self.stages(node, d_min2, |b| b <= bar || b.is_nan())
+    }
+
+    /// [`bound`](Self::bound), stopping at the first stage that `stands_in` accepts (none for
+    /// `bound` itself: the stages' bounds are then not computed).
+    #[inline(always)]
+    fn stages(&self, node: &Node, d_min2: f32, stands_in: impl Fn(f32) -> bool) -> Staged {
+        let peak = self.peak_bound(node, d_min2);
+        if stands_in(peak) {
+            return Staged::Below(peak);
+        }
         let glossy = self.glossy.max_element() > 0.0;
         if node.kind == VplKind::Directional {
             let ni = Cone::direction(self.n);
             let cos_i = max_cos_cone_cone(&ni, &node.cone);
             if cos_i <= 0.0 {
-                return 0.0;
+                return Staged::Exact(0.0);
             }
             let lobe = if glossy {
                 max_cos_cone_cone(&Cone::direction(self.wr), &node.cone).powf(self.ns)
             } else {
                 0.0
             };
-            return luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i;
+            return Staged::Exact(
+                luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i,
+            );
         }
         let (lo, hi) = (node.lo - self.x, node.hi - self.x);
         let cos_i = self.n_frame.max_cos_in_box(lo, hi);
         if cos_i <= 0.0 {
-            return 0.0;
+            return Staged::Exact(0.0);
+        }
+        let d2 = box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2);
+        let angled = luminance(node.intensity * (self.diffuse + self.glossy)) * cos_i / d2;
+        if stands_in(angled) {
+            return Staged::Below(angled);
         }
         let cos_j = match node.kind {
             VplKind::Oriented => {
                 let c = max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo);
                 if c <= 0.0 {
-                    return 0.0;
+                    return Staged::Exact(0.0);
                 }
                 c
             }
@@ -101,8 +141,9 @@ impl Receiver {
         } else {
             0.0
         };
-        let d2 = box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2);
-        luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i * cos_j / d2
+        Staged::Exact(
+            luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i * cos_j / d2,
+        )
     }
 
     /// [`bound`](Self::bound) with every cosine and the lobe taken as 1: the node's intensity
@@ -187,6 +228,27 @@ impl GatherCluster {
     /// Upper bound of the luminance of `U_ij` over every gather point i of the cluster and
     /// every VPL j of `node` (visibility bounded by 1).
     pub fn bound(&self, node: &Node, d_min2: f32) -> f32 {
+        match self.stages(node, d_min2, |_| false) {
+            Staged::Exact(b) | Staged::Below(b) => b,
+        }
+    }
+
+    /// [`bound`](Self::bound), unless an upper bound of it found with fewer of the angles is
+    /// one that `stands_in` accepts ([`Staged::Below`]): first the BRDFs' peaks over the
+    /// boxes' distance, then that times the angle at the receivers (as
+    /// [`Receiver::bound_against`], never below `bound` in floating point either).
+    pub fn bound_against(
+        &self,
+        node: &Node,
+        d_min2: f32,
+        stands_in: impl Fn(f32) -> bool,
+    ) -> Staged {
+        self.stages(node, d_min2, stands_in)
+    }
+
+    /// [`bound`](Self::bound), stopping at the first stage that `stands_in` accepts.
+    #[inline(always)]
+    fn stages(&self, node: &Node, d_min2: f32, stands_in: impl Fn(f32) -> bool) -> Staged {
         let glossy = self.is_glossy();
         if node.kind == VplKind::Directional {
             let lobe = if glossy {
@@ -195,13 +257,23 @@ impl GatherCluster {
                 0.0
             };
             let brdf = self.diffuse_max + self.glossy_max * lobe;
-            return luminance(node.intensity * brdf) * max_cos_cone_cone(&self.cone, &node.cone);
+            return Staged::Exact(
+                luminance(node.intensity * brdf) * max_cos_cone_cone(&self.cone, &node.cone),
+            );
+        }
+        let d2 = box_distance2(node.lo, node.hi, self.lo, self.hi).max(d_min2);
+        let peak = luminance(node.intensity * (self.diffuse_max + self.glossy_max));
+        if stands_in(peak / d2) {
+            return Staged::Below(peak / d2);
         }
         // Vectors from any gather point to any VPL lie in [L.lo − G.hi, L.hi − G.lo].
         let (lo, hi) = (node.lo - self.hi, node.hi - self.lo);
         let cos_i = max_cos_cone_box(&self.cone, lo, hi);
         if cos_i <= 0.0 {
-            return 0.0;
+            return Staged::Exact(0.0);
+        }
+        if stands_in(peak * cos_i / d2) {
+            return Staged::Below(peak * cos_i / d2);
         }
         let cos_j = match node.kind {
             VplKind::Oriented => max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo),
@@ -213,8 +285,7 @@ impl GatherCluster {
             0.0
         };
         let brdf = self.diffuse_max + self.glossy_max * lobe;
-        let d2 = box_distance2(node.lo, node.hi, self.lo, self.hi).max(d_min2);
-        luminance(node.intensity * brdf) * cos_i * cos_j / d2
+        Staged::Exact(luminance(node.intensity * brdf) * cos_i * cos_j / d2)
     }
 }
 

@@ -26,8 +26,8 @@ use super::{Context, Diagnostics, Method, MethodKind, MethodOutput};
 use crate::config::CutParams;
 use crate::error::Result;
 use crate::gather::GatherPoint;
-use crate::light_tree::bounds::Receiver;
-use crate::light_tree::{LightTree, Node};
+use crate::light_tree::LightTree;
+use crate::light_tree::bounds::{Receiver, Staged};
 use crate::shading::{ShadingPoint, shadow_ray};
 use crate::stats::Phase;
 
@@ -70,23 +70,23 @@ impl<'a> CutPoint<'a> {
     /// Node `id`'s error bound: the most any of its lights can contribute unshadowed (0 for a
     /// leaf, which cannot be split).
     pub(crate) fn bound(&self, id: u32) -> f32 {
-        self.split_bound(id, Receiver::bound)
-    }
-
-    /// [`bound`](Self::bound) with the angles and the lobe taken as 1 ([`Receiver::peak_bound`]):
-    /// never below it, and needs none of the angles' frames.
-    pub(crate) fn peak_bound(&self, id: u32) -> f32 {
-        self.split_bound(id, Receiver::peak_bound)
-    }
-
-    /// `bound` of node `id` at this point, 0 for a leaf.
-    #[inline]
-    fn split_bound(&self, id: u32, bound: impl Fn(&Receiver, &Node, f32) -> f32) -> f32 {
         let node = self.tree.node(id);
         if node.is_leaf() {
             0.0
         } else {
-            bound(&self.receiver, node, self.ctx.shading.d_min2)
+            self.receiver.bound(node, self.ctx.shading.d_min2)
+        }
+    }
+
+    /// [`bound`](Self::bound) where it is above `bar`, else an upper bound of it not above
+    /// `bar` found with fewer of the angles ([`Receiver::bound_against`]).
+    pub(crate) fn bound_against(&self, id: u32, bar: f32) -> Staged {
+        let node = self.tree.node(id);
+        if node.is_leaf() {
+            Staged::Exact(0.0)
+        } else {
+            self.receiver
+                .bound_against(node, self.ctx.shading.d_min2, bar)
         }
     }
 

@@ -137,10 +137,10 @@ impl<K: Ord + Copy> BoundedCut<K> {
     }
 
     /// Add a cluster that is unlikely to be split (its key small against ε × the total): it is
-    /// kept out of the heap, and all such clusters enter it only when the largest of their
-    /// keys exceeds ε × the total and is not below the heap's largest, so the splits and the
-    /// stop are those of [`push`](Self::push) without the heap work for a cut's many fine
-    /// clusters.
+    /// kept out of the heap until the largest held key exceeds ε × the total and is not below
+    /// the heap's largest; then the held clusters above ε × the total join it, and the others
+    /// wait for the total to fall again. So the splits and the stop are those of
+    /// [`push`](Self::push) without the heap work for a cut's many fine clusters.
     pub fn hold(&mut self, e: Ranked<K, Estimate>) {
         self.total += e.item.value.as_dvec3();
         self.held_max = self.held_max.max(e.key);
@@ -150,7 +150,7 @@ impl<K: Ord + Copy> BoundedCut<K> {
     /// [`hold`](Self::hold) `count` clusters without making their entries, for a cut most of
     /// whose clusters are never split: their estimates sum to `value` and their largest key is
     /// `max_key`; [`refine_deferred`](Self::refine_deferred)'s `make` gives their entries
-    /// only if they must join the heap.
+    /// only as they must join the heap.
     pub fn hold_deferred(&mut self, count: usize, value: DVec3, max_key: f32) {
         self.total += value;
         self.held_max = self.held_max.max(max_key);
@@ -179,18 +179,19 @@ impl<K: Ord + Copy> BoundedCut<K> {
         split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
     ) {
         assert_eq!(self.deferred, 0, "deferred clusters need refine_deferred");
-        self.refine_deferred(max, tighten, split, |_| {});
+        self.refine_deferred(max, tighten, split, |_, _| f32::NEG_INFINITY);
     }
 
     /// [`refine_lazy`](Self::refine_lazy) for a cut with clusters held by
-    /// [`hold_deferred`](Self::hold_deferred): `make` appends their entries (once, and only if
-    /// they could be the largest above ε × the total).
+    /// [`hold_deferred`](Self::hold_deferred): `make(threshold, out)` appends the entries of
+    /// those whose key is above `threshold` (ε × the total when one of them could be the
+    /// largest above it), each once over the calls, and returns the largest key of those left.
     pub fn refine_deferred(
         &mut self,
         max: usize,
         tighten: impl FnMut(&Ranked<K, Estimate>) -> Option<f32>,
         split: impl FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
-        make: impl FnMut(&mut Vec<Ranked<K, Estimate>>),
+        make: impl FnMut(f32, &mut Vec<Ranked<K, Estimate>>) -> f32,
     ) {
         let mut by_bound = ByBound {
             total: &mut self.total,
@@ -260,7 +261,7 @@ impl<K: Ord + Copy, G, F, M> Refinement for ByBound<'_, K, G, F, M>
 where
     G: FnMut(&Ranked<K, Estimate>) -> Option<f32>,
     F: FnMut(&Ranked<K, Estimate>) -> [Ranked<K, Estimate>; 2],
-    M: FnMut(&mut Vec<Ranked<K, Estimate>>),
+    M: FnMut(f32, &mut Vec<Ranked<K, Estimate>>) -> f32,
 {
     type Id = K;
     type Item = Estimate;
@@ -270,18 +271,19 @@ where
     }
 
     fn admit(&mut self, heap: &mut BinaryHeap<Ranked<K, Estimate>>) {
-        // A held cluster could be the largest one that is not fine: they all join.
-        if *self.held_max > self.threshold()
-            && heap.peek().is_none_or(|top| *self.held_max >= top.key)
-        {
+        // A held cluster could be the largest one that is not fine: those that are not fine
+        // join (a fine one is split only after the total has fallen below its key, and is
+        // admitted then).
+        let threshold = self.threshold();
+        if *self.held_max > threshold && heap.peek().is_none_or(|top| *self.held_max >= top.key) {
+            let mut left = f32::NEG_INFINITY;
             if *self.deferred > 0 {
                 let before = self.held.len();
-                (self.make)(self.held);
-                debug_assert_eq!(self.held.len() - before, *self.deferred);
-                *self.deferred = 0;
+                left = (self.make)(threshold, self.held);
+                *self.deferred -= self.held.len() - before;
             }
-            heap.extend(self.held.drain(..));
-            *self.held_max = f32::NEG_INFINITY;
+            heap.extend(self.held.extract_if(.., |e| e.key > threshold));
+            *self.held_max = self.held.iter().fold(left, |a, e| a.max(e.key));
         }
     }
 
@@ -429,6 +431,7 @@ mod tests {
             let value: DVec3 = later.iter().map(|e| e.item.value.as_dvec3()).sum();
             let max_key = later.iter().fold(f32::NEG_INFINITY, |a, e| a.max(e.key));
             cut.hold_deferred(later.len(), value, max_key);
+            let held = later.len();
             let (mut split, mut made) = (Vec::new(), 0);
             cut.refine_deferred(
                 1000,
@@ -444,28 +447,35 @@ mod tests {
                         },
                     })
                 },
-                |out| {
-                    made += 1;
-                    out.extend_from_slice(&later);
+                |threshold, out| {
+                    let before = out.len();
+                    out.extend(later.extract_if(.., |e| e.key > threshold));
+                    made += out.len() - before;
+                    later.iter().fold(f32::NEG_INFINITY, |a, e| a.max(e.key))
                 },
             );
-            assert!(made <= 1);
             // Deferred entries never made are only in the running total.
             let sum = if deferred {
                 cut.total()
             } else {
                 cut.sum_in_order(|&id| id)
             };
-            (split, cut.len(), sum)
+            ((split, cut.len(), sum), made, held)
         };
         for seed in 0..4 {
-            let all = run(-1.0, seed, false);
+            let (all, ..) = run(-1.0, seed, false);
             assert!(all.0.len() > 20, "{}", all.0.len());
             for bar in [2.0, 5.0, 8.0, 100.0] {
-                assert_eq!(run(bar, seed, false), all, "bar {bar}, seed {seed}");
-                let (split, len, sum) = run(bar, seed, true);
+                assert_eq!(run(bar, seed, false).0, all, "bar {bar}, seed {seed}");
+                let ((split, len, sum), made, held) = run(bar, seed, true);
                 assert_eq!((split, len), (all.0.clone(), all.1), "deferred, bar {bar}");
                 assert!((sum - all.2).abs().max_element() <= 1e-5 * all.2.max_element());
+                // Only those that had to join were made: with every cluster held at first
+                // (bar 100), 130 to 171 of the 200 (seeds 0 to 3), not all of them.
+                assert!(
+                    made <= held && (bar < 100.0 || made < held),
+                    "{made} of {held}"
+                );
             }
         }
     }

@@ -25,17 +25,23 @@
 //! family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone 0.13 and 0.15. Then a row whose
 //! largest loose bound is within ε_row of its total (the shading's sum, corrected for those rays)
 //! is left as it is. Otherwise the nodes whose loose bound is above ε_row × the total get their own
-//! bound at the row, and a row none of whose own bounds is above it is left too. A node's peak
-//! bound ([`peak_bound`](crate::light_tree::bounds::Receiver::peak_bound): no angles) comes first,
-//! and where it is not above the bar it stands for the exact bound: at 100k VPLs, α 0.02, ε_row
-//! 0.03 it did so for 52 % of the exact bounds on the many small lights, 33 % on the glossy floor
-//! and 40 % on the slats, with the same images. The others start their cut from these keys: the
-//! nodes above the threshold in the heap, the others held out of it with the rest of the row's
-//! total ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are
-//! read only if the total falls far enough for one of them to be split), and a loose key left is
-//! tightened only when it is the largest ([`BoundedCut::refine_deferred`]). A key tightened is the
-//! least of the loose one and the row's own: both bound every entry of the node at the row, and the
-//! block's can be the tighter (see [`bounds`](crate::light_tree::bounds)). The cone of mirror
+//! bound at the row, and a row none of whose own bounds is above it is left too. The own bound
+//! is found in stages ([`bound_against`](crate::light_tree::bounds::Receiver::bound_against)):
+//! the BRDF's peak over the distance, then that times the angle at the row, then the rest; where a
+//! stage is not above the bar it stands for the exact bound. The blocks' bounds are staged alike
+//! against their rows' least bar. At 100k VPLs, α 0.02, ε_row 0.03 on the many small lights, of
+//! the 1.64 M own bounds begun at the rows 1.21 M stopped at a stage (0.85 M with the peak alone),
+//! and of the 0.66 M blocks' bounds 0.32 M. The others start their cut from these keys: the nodes
+//! above the threshold in the heap, the others held out of it with the rest of the row's total
+//! ([`BoundedCut::hold_deferred`]; their entries, a walk across the column-major matrix, are read
+//! only as the total falls below their keys: 12 k entries made there, where admitting all of a
+//! row's held nodes at once made 1.18 M), and a loose key left is tightened only when it is the
+//! largest ([`BoundedCut::refine_deferred`]). A key tightened is the least of the block's own bound
+//! and the row's: both bound every entry of the node at the row, and the block's can be the tighter
+//! (see [`bounds`](crate::light_tree::bounds)). With the same images, the stages and the admission
+//! took the row refinement from 0.316–0.320 s to 0.255–0.256 s there, 0.351–0.358 to 0.309–0.312
+//! on the slats and 0.269–0.278 to 0.222–0.234 on the glossy floor (one thread, least and median
+//! of six interleaved runs). The cone of mirror
 //! directions (before it, a block bounded the Phong lobe by its peak) took the nodes bounded at the
 //! rows on the glossy floor at 100k VPLs, α 0.02, ε_row 0.03 from 1.96 M to 1.39 M, and their own
 //! bounds from 1.32 M to 0.83 M; the row refinement took 0.29–0.33 s on one thread against
@@ -53,8 +59,8 @@ use super::matrix::{Entry, Reduced};
 use super::prediction::Guesses;
 use super::separation::Separated;
 use super::shade::visibility;
-use crate::light_tree::LightTree;
-use crate::light_tree::bounds::GatherCluster;
+use crate::light_tree::bounds::{GatherCluster, Staged};
+use crate::light_tree::{LightTree, Node};
 use crate::methods::Context;
 use crate::methods::lightcuts::CutPoint;
 use crate::methods::refine::{BoundedCut, Estimate, Ranked};
@@ -89,6 +95,11 @@ fn cluster_of(points: &[GatherPoint], materials: &[Material]) -> GatherCluster {
 /// blocks alone, at a fraction of the cost: on the dragons at 256², 10k VPLs, α 0.004,
 /// ε_row 0.16, these bounds took 0.077 thread-seconds where the blocks alone took 0.263, and
 /// the exact bounds evaluated at the rows stayed 1 281 264.
+///
+/// A block's own bound is staged in turn ([`GatherCluster::bound_against`]): where the
+/// peaks over the distance, or that times the angle at the rows, is within the smallest bar of
+/// the block's rows, that stands in (no row of the block would split the node on it either),
+/// and the block's bound is found only if a row must tighten the key.
 fn block_bounds(
     points: &[GatherPoint],
     materials: &[Material],
@@ -96,22 +107,24 @@ fn block_bounds(
     nodes: &[u32],
     d_min2: f32,
     bars: &[f32],
-) -> Vec<f32> {
+) -> Loose {
     let n = nodes.len();
-    let mut out = vec![0.0f32; points.len().div_ceil(BLOCK) * n];
-    let rows = BLOCK * SUPER;
-    for (s, group) in points.chunks(rows).enumerate() {
-        let blocks: Vec<GatherCluster> = group
-            .chunks(BLOCK)
-            .map(|b| cluster_of(b, materials))
-            .collect();
-        let whole = blocks[1..]
+    let mut keys = vec![0.0f32; points.len().div_ceil(BLOCK) * n];
+    let mut staged = vec![false; keys.len()];
+    let blocks: Vec<GatherCluster> = points
+        .chunks(BLOCK)
+        .map(|b| cluster_of(b, materials))
+        .collect();
+    // The least bar of each block's rows, and of each super-block's.
+    let least = |rows: &[f32]| rows.iter().fold(f32::INFINITY, |a, &b| a.min(b));
+    let block_bars: Vec<f32> = bars.chunks(BLOCK).map(least).collect();
+    for (s, group) in blocks.chunks(SUPER).enumerate() {
+        let whole = group[1..]
             .iter()
-            .fold(blocks[0], |a, &b| GatherCluster::union(a, b));
-        let bar = bars[s * rows..][..group.len()]
-            .iter()
-            .fold(f32::INFINITY, |a, &b| a.min(b));
-        let out = &mut out[s * SUPER * n..];
+            .fold(group[0], |a, &b| GatherCluster::union(a, b));
+        let bar = least(&block_bars[s * SUPER..][..group.len()]);
+        let keys = &mut keys[s * SUPER * n..];
+        let staged = &mut staged[s * SUPER * n..];
         for (j, &id) in nodes.iter().enumerate() {
             let node = tree.node(id);
             if node.is_leaf() {
@@ -119,17 +132,55 @@ fn block_bounds(
             }
             let wide = whole.bound(node, d_min2) * LOOSE_MARGIN;
             if wide <= bar {
-                for b in 0..blocks.len() {
-                    out[b * n + j] = wide;
+                for b in 0..group.len() {
+                    keys[b * n + j] = wide;
                 }
-            } else {
-                for (b, cluster) in blocks.iter().enumerate() {
-                    out[b * n + j] = cluster.bound(node, d_min2) * LOOSE_MARGIN;
-                }
+                continue;
+            }
+            for (b, cluster) in group.iter().enumerate() {
+                let bar = block_bars[s * SUPER + b];
+                let key = match cluster.bound_against(node, d_min2, |k| k * LOOSE_MARGIN <= bar) {
+                    Staged::Exact(k) => k,
+                    Staged::Below(k) => {
+                        staged[b * n + j] = true;
+                        k
+                    }
+                };
+                keys[b * n + j] = key * LOOSE_MARGIN;
             }
         }
     }
-    out
+    Loose {
+        keys,
+        staged,
+        blocks,
+        d_min2,
+    }
+}
+
+/// The loose keys of a slice's rows ([`block_bounds`]), row-major by block.
+struct Loose {
+    /// Per block, per node of the slice's cut: an upper bound of the node's entries at each
+    /// of the block's rows.
+    keys: Vec<f32>,
+    /// Whether the key is a staged bound below the block's bar, not the block's own.
+    staged: Vec<bool>,
+    /// The blocks' clusters.
+    blocks: Vec<GatherCluster>,
+    d_min2: f32,
+}
+
+impl Loose {
+    /// The key of node `node`, column `j`, at block `b` as a row tightens it: the block's own
+    /// bound where a staged one stood in, else the key.
+    fn tight(&self, b: usize, j: usize, n: usize, node: &Node) -> f32 {
+        let k = b * n + j;
+        if self.staged[k] {
+            self.blocks[b].bound(node, self.d_min2) * LOOSE_MARGIN
+        } else {
+            self.keys[k]
+        }
+    }
 }
 
 /// The guessed entries of `matrix` to check, column by column: those whose family's guessed
@@ -263,6 +314,7 @@ pub fn refine_rows(
     // A row none of whose loose bounds is above ε_row × its total is left as it is: most rows
     // need no split, and no heap.
     let loose_max: Vec<f32> = loose
+        .keys
         .chunks(n)
         .map(|b| b.iter().fold(0.0f32, |a, &b| a.max(b)))
         .collect();
@@ -277,6 +329,8 @@ pub fn refine_rows(
     };
     let mut exact = vec![false; n];
     let mut keys: Vec<f32> = Vec::new();
+    // The columns of a row's nodes held out of the heap, not yet made.
+    let mut held: Vec<u32> = Vec::new();
     for i in 0..matrix.m {
         let (total, bar) = (radiance[i], bars[i]);
         let largest = loose_max[i / BLOCK];
@@ -289,24 +343,25 @@ pub fn refine_rows(
         // The nodes whose loose bound is above it get their exact bound now (or their peak
         // bound, where that is not): where none is above it either, the refinement would only
         // tighten them and stop, so no heap.
+        let block_keys = &loose.keys[(i / BLOCK) * n..][..n];
         keys.clear();
-        keys.extend_from_slice(&loose[(i / BLOCK) * n..][..n]);
+        keys.extend_from_slice(block_keys);
         exact.fill(false);
         let mut split_any = false;
         for (j, key) in keys.iter_mut().enumerate() {
             if above(*key) {
-                // The peak bound first: where it is not above the bar either, it stands for
-                // the exact one, which is then found only if the bar falls below it.
-                let peak = point.peak_bound(nodes[j]);
-                if !above(peak) {
-                    *key = peak;
-                    continue;
+                match point.bound_against(nodes[j], bar) {
+                    // Not above the bar: it stands for the exact bound, which is then found
+                    // only if the bar falls below it.
+                    Staged::Below(b) => *key = b,
+                    // The least of the two: each bounds every entry of the node at the row,
+                    // by different formulas (the block's cones can be the tighter).
+                    Staged::Exact(b) => {
+                        *key = b.min(*key);
+                        exact[j] = true;
+                        split_any |= above(*key) && *key > 0.0;
+                    }
                 }
-                // The least of the two: each bounds every entry of the node at the row, by
-                // different formulas (the block's cones can be the tighter).
-                *key = point.bound(nodes[j]).min(*key);
-                exact[j] = true;
-                split_any |= above(*key) && *key > 0.0;
             }
         }
         if !split_any {
@@ -317,6 +372,7 @@ pub fn refine_rows(
         // column-major matrix) only if the total falls far enough for one to be split.
         cut.clear();
         let (mut pushed, mut pushed_sum, mut held_max) = (0, DVec3::ZERO, f32::NEG_INFINITY);
+        held.clear();
         for (j, &key) in keys.iter().enumerate() {
             if above(key) {
                 let item = estimate(matrix, i, j);
@@ -329,6 +385,7 @@ pub fn refine_rows(
                 });
             } else {
                 held_max = held_max.max(key);
+                held.push(j as u32);
             }
         }
         cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max);
@@ -341,7 +398,10 @@ pub fn refine_rows(
                 // A node of the slice's cut not yet bounded at this row (split nodes' children
                 // are evaluated exactly).
                 let j = column_of(top.id)?;
-                (!std::mem::replace(&mut exact[j], true)).then(|| point.bound(top.id).min(top.key))
+                (!std::mem::replace(&mut exact[j], true)).then(|| {
+                    let block = loose.tight(i / BLOCK, j, n, tree.node(top.id));
+                    point.bound(top.id).min(block)
+                })
             },
             |top| {
                 splits += 1;
@@ -352,17 +412,23 @@ pub fn refine_rows(
                     column_of(top.id).is_none_or(|j| m.state[m.at(i, j)] != Entry::Unknown);
                 point.split(top, traced, &mut rays)
             },
-            |held| {
-                held.extend(
-                    keys.iter()
-                        .enumerate()
-                        .filter(|&(_, &key)| !above(key))
-                        .map(|(j, &key)| Ranked {
+            |threshold, out| {
+                // The held nodes above the threshold join; the others stay held.
+                let mut left = f32::NEG_INFINITY;
+                held.retain(|&j| {
+                    let (j, key) = (j as usize, keys[j as usize]);
+                    if key > threshold {
+                        out.push(Ranked {
                             key,
                             id: nodes[j],
                             item: estimate(m, i, j),
-                        }),
-                )
+                        });
+                        return false;
+                    }
+                    left = left.max(key);
+                    true
+                });
+                left
             },
         );
         if splits == 0 {
@@ -424,7 +490,7 @@ mod tests {
                 top * 10f32.powf(-3.0 * r.next_f32())
             })
             .collect();
-        let keys = block_bounds(points, materials, &tree, &nodes, d_min2, &bars);
+        let keys = block_bounds(points, materials, &tree, &nodes, d_min2, &bars).keys;
         let n = nodes.len();
         assert_eq!(keys.len(), points.len().div_ceil(BLOCK) * n);
         let (mut stood_in, mut own, mut below_peak) = (0, 0, 0);
