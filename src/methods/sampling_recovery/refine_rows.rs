@@ -191,6 +191,7 @@ impl Loose {
 fn to_check(matrix: &Reduced, families: &[(u32, u32)], bars: &[f32]) -> Vec<(u32, u32)> {
     let mut out = Vec::new();
     let mut sums = vec![0.0f32; matrix.m];
+    let mut over: Vec<u32> = Vec::new();
     for &(lo, hi) in families {
         let columns = lo as usize..hi as usize;
         sums.fill(0.0);
@@ -203,15 +204,18 @@ fn to_check(matrix: &Reduced, families: &[(u32, u32)], bars: &[f32]) -> Vec<(u32
                 *sum += if e == Entry::Unknown { u } else { 0.0 };
             }
         }
-        // Most families have no row above its bar: their columns are not read again.
-        if !sums.iter().zip(bars).any(|(sum, bar)| sum > bar) {
+        // Most families have no row above its bar: their columns are not read again; the
+        // others' are read at those rows only.
+        over.clear();
+        over.extend((0..matrix.m as u32).filter(|&i| sums[i as usize] > bars[i as usize]));
+        if over.is_empty() {
             continue;
         }
         for j in columns {
             let state = matrix.column_states(j);
-            for (i, bar) in bars.iter().enumerate() {
-                if state[i] == Entry::Unknown && sums[i] > *bar {
-                    out.push((i as u32, j as u32));
+            for &i in &over {
+                if state[i as usize] == Entry::Unknown {
+                    out.push((i, j as u32));
                 }
             }
         }
@@ -329,8 +333,6 @@ pub fn refine_rows(
     };
     let mut exact = vec![false; n];
     let mut keys: Vec<f32> = Vec::new();
-    // The columns of a row's nodes held out of the heap, not yet made.
-    let mut held: Vec<u32> = Vec::new();
     for i in 0..matrix.m {
         let (total, bar) = (radiance[i], bars[i]);
         let largest = loose_max[i / BLOCK];
@@ -372,7 +374,6 @@ pub fn refine_rows(
         // column-major matrix) only if the total falls far enough for one to be split.
         cut.clear();
         let (mut pushed, mut pushed_sum, mut held_max) = (0, DVec3::ZERO, f32::NEG_INFINITY);
-        held.clear();
         for (j, &key) in keys.iter().enumerate() {
             if above(key) {
                 let item = estimate(matrix, i, j);
@@ -385,7 +386,6 @@ pub fn refine_rows(
                 });
             } else {
                 held_max = held_max.max(key);
-                held.push(j as u32);
             }
         }
         cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max);
@@ -413,21 +413,21 @@ pub fn refine_rows(
                 point.split(top, traced, &mut rays)
             },
             |threshold, out| {
-                // The held nodes above the threshold join; the others stay held.
+                // The held nodes (keys not above the bar) above the threshold join, their keys
+                // then marked as made (−∞); the others stay held.
                 let mut left = f32::NEG_INFINITY;
-                held.retain(|&j| {
-                    let (j, key) = (j as usize, keys[j as usize]);
-                    if key > threshold {
+                for (j, key) in keys.iter_mut().enumerate() {
+                    if !above(*key) && *key > threshold {
                         out.push(Ranked {
-                            key,
+                            key: *key,
                             id: nodes[j],
                             item: estimate(m, i, j),
                         });
-                        return false;
+                        *key = f32::NEG_INFINITY;
+                    } else if !above(*key) {
+                        left = left.max(*key);
                     }
-                    left = left.max(key);
-                    true
-                });
+                }
                 left
             },
         );
