@@ -59,7 +59,7 @@ pub(super) fn gather_bits<const K: usize>(
 pub(super) const LOW: u64 = 0x0101_0101_0101_0101;
 
 /// Bit k: entry k is unknown (up to 64 entries).
-fn unknown_bits(entries: &[Entry]) -> u64 {
+pub(super) fn unknown_bits(entries: &[Entry]) -> u64 {
     // Unknown is the one state 0b01.
     gather_bits(entries, |x| [x & !(x >> 1) & LOW])[0]
 }

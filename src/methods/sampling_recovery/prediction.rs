@@ -17,7 +17,7 @@
 
 use nalgebra::DMatrix;
 
-use super::matrix::{Entry, LOW, Reduced, gather_bits};
+use super::matrix::{Entry, LOW, Reduced, gather_bits, unknown_bits};
 use super::slicing::{RowKey, coord};
 
 /// Nearest rows kept per row.
@@ -762,51 +762,62 @@ pub fn correct(
     row_threshold: f64,
 ) -> (Votes, Vec<(u32, u32)>) {
     let (m, n) = (matrix.m, matrix.n);
-    // Each column's agreement, for both passes (nothing is traced until the end).
-    let mut column = ColumnSeen::default();
-    let agreements: Vec<ColumnAgreement> = match boundary {
-        true => (0..n)
-            .map(|j| {
-                let mut agree = ColumnAgreement::default();
-                predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
-                agree
-            })
-            .collect(),
-        false => Vec::new(),
-    };
-    let unlike = match boundary {
-        true => unlike_rows(matrix, &predictor.bits, &agreements, row_threshold),
-        false => vec![false; m],
-    };
     let mut votes = Votes {
         decided: vec![0; (m * n).div_ceil(64)],
         visible: vec![0; (m * n).div_ceil(64)],
     };
     let mut trace = Vec::new();
-    for j in 0..n {
-        // The column's agreement, with the corrector (none without).
-        let agree = agreements.get(j);
-        for (i, &unlike) in unlike.iter().enumerate() {
-            let k = matrix.at(i, j);
-            if matrix.state[k] != Entry::Unknown {
-                continue;
-            }
-            if unlike {
-                trace.push((i as u32, j as u32));
-                continue;
-            }
-            // With the corrector only unanimous entries stay untraced, and their vote is 0 or 1.
-            let v = match agree {
-                Some(agree) => agree.of(i).map(|v| if v { 1.0 } else { 0.0 }),
-                None => predictor.vote_of(i, j),
-            };
-            if decide(v, boundary) == Decision::Trace {
-                trace.push((i as u32, j as u32));
-            } else {
+    if !boundary {
+        // Every untraced entry takes its vote ([`decide`] without the corrector traces none).
+        for j in 0..n {
+            for i in 0..m {
+                let k = matrix.at(i, j);
+                if matrix.state[k] != Entry::Unknown {
+                    continue;
+                }
+                let v = predictor.vote_of(i, j);
+                debug_assert_ne!(decide(v, false), Decision::Trace);
                 votes.decided[k / 64] |= 1 << (k % 64);
-                if v.unwrap_or(1.0) >= 0.5 {
+                if decide(v, false) == Decision::Visible {
                     votes.visible[k / 64] |= 1 << (k % 64);
                 }
+            }
+        }
+        return (votes, trace);
+    }
+    // Each column's agreement, for both passes (nothing is traced until the end).
+    let mut column = ColumnSeen::default();
+    let agreements: Vec<ColumnAgreement> = (0..n)
+        .map(|j| {
+            let mut agree = ColumnAgreement::default();
+            predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
+            agree
+        })
+        .collect();
+    // The unlike rows as bit sets of 64 rows.
+    let unlike: Vec<u64> = unlike_rows(matrix, &predictor.bits, &agreements, row_threshold)
+        .chunks(64)
+        .map(|rows| {
+            rows.iter()
+                .enumerate()
+                .fold(0, |w, (b, &u)| w | (u64::from(u) << b))
+        })
+        .collect();
+    // 64 rows of a column at a time: an unknown entry of an unlike row, or whose traced
+    // neighbours are not unanimous ([`decide`] with the corrector), is traced; the others take
+    // their neighbours' state.
+    for (j, agree) in agreements.iter().enumerate() {
+        for (w, rows) in matrix.column_states(j).chunks(64).enumerate() {
+            let unknown = unknown_bits(rows);
+            let (visible, blocked) = (agree.visible[w], agree.blocked[w]);
+            let decided = unknown & !unlike[w] & (visible | blocked);
+            let k = matrix.at(w * 64, j);
+            or_at(&mut votes.decided, k, decided);
+            or_at(&mut votes.visible, k, decided & visible);
+            let mut traced = unknown & !decided;
+            while traced != 0 {
+                trace.push(((w * 64) as u32 + traced.trailing_zeros(), j as u32));
+                traced &= traced - 1;
             }
         }
     }
@@ -818,6 +829,17 @@ pub fn correct(
 pub struct Votes {
     decided: Vec<u64>,
     visible: Vec<u64>,
+}
+
+/// Set in the bit set `words` the bits of `word` from bit `k` on (bit b of `word` as bit k + b;
+/// bits past the set's end must be clear).
+#[inline]
+fn or_at(words: &mut [u64], k: usize, word: u64) {
+    let (q, r) = (k / 64, k % 64);
+    words[q] |= word << r;
+    if r != 0 && word >> (64 - r) != 0 {
+        words[q + 1] |= word >> (64 - r);
+    }
 }
 
 /// Bit `k` of the bit set `words`.
@@ -1406,6 +1428,40 @@ mod tests {
                     let count = got.iter().filter(|&&u| u).count();
                     assert!(0 < count && count < m, "{count} of {m} rows unlike");
                 }
+                // The corrector's decisions, 64 rows at a time, are those of the rule entry by
+                // entry: an unlike row's unknown entries traced, the others by [`decide`] from
+                // their column's agreement (as 0 or 1).
+                let (votes, trace) = correct(&matrix, &predictor, true, threshold);
+                let mut want_trace = Vec::new();
+                let (mut decided, mut visible) = (0, 0);
+                for (j, agree) in agreements.iter().enumerate() {
+                    for i in 0..m {
+                        let k = matrix.at(i, j);
+                        if matrix.state[k] != Entry::Unknown {
+                            assert!(!bit(&votes.decided, k), "({i}, {j}) decided");
+                            continue;
+                        }
+                        let vote = agree.of(i).map(|v| if v { 1.0 } else { 0.0 });
+                        match (want[i], decide(vote, true)) {
+                            (true, _) | (false, Decision::Trace) => {
+                                want_trace.push((i as u32, j as u32));
+                                assert!(!bit(&votes.decided, k), "({i}, {j}) decided");
+                            }
+                            (false, d) => {
+                                assert!(bit(&votes.decided, k), "({i}, {j}) not decided");
+                                let v = d == Decision::Visible;
+                                assert_eq!(bit(&votes.visible, k), v, "({i}, {j})");
+                                decided += 1;
+                                visible += usize::from(v);
+                            }
+                        }
+                    }
+                }
+                assert_eq!(trace, want_trace, "{m}×{n}, threshold {threshold}");
+                assert!(
+                    !large || (decided > visible && visible > 0),
+                    "{decided} {visible}"
+                );
             }
         }
     }
