@@ -1435,14 +1435,14 @@ mod tests {
                 let mut want_trace = Vec::new();
                 let (mut decided, mut visible) = (0, 0);
                 for (j, agree) in agreements.iter().enumerate() {
-                    for i in 0..m {
+                    for (i, &unlike) in want.iter().enumerate() {
                         let k = matrix.at(i, j);
                         if matrix.state[k] != Entry::Unknown {
                             assert!(!bit(&votes.decided, k), "({i}, {j}) decided");
                             continue;
                         }
                         let vote = agree.of(i).map(|v| if v { 1.0 } else { 0.0 });
-                        match (want[i], decide(vote, true)) {
+                        match (unlike, decide(vote, true)) {
                             (true, _) | (false, Decision::Trace) => {
                                 want_trace.push((i as u32, j as u32));
                                 assert!(!bit(&votes.decided, k), "({i}, {j}) decided");
