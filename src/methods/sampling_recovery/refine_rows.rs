@@ -237,14 +237,26 @@ fn verify(
 ) -> u64 {
     let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
     // (row, column, the guessed visibility).
-    let mut check: Vec<(u32, u32, f64)> = to_check(matrix, families, &bars)
-        .into_iter()
-        .map(|(i, j)| {
-            let k = matrix.at(i as usize, j as usize);
-            (i, j, visibility(matrix, guesses, recovery, k))
-        })
-        .collect();
-    check.sort_unstable_by_key(|&(i, j, _)| (i, j));
+    // In row order, then column order: counted into place by row, each row's few entries
+    // then sorted (they come column by column, so in order already where the families are).
+    let found = to_check(matrix, families, &bars);
+    let mut start = vec![0usize; matrix.m + 1];
+    for &(i, _) in &found {
+        start[i as usize + 1] += 1;
+    }
+    for i in 0..matrix.m {
+        start[i + 1] += start[i];
+    }
+    let mut check = vec![(0u32, 0u32, 0.0f64); found.len()];
+    let mut next = start.clone();
+    for (i, j) in found {
+        let k = matrix.at(i as usize, j as usize);
+        check[next[i as usize]] = (i, j, visibility(matrix, guesses, recovery, k));
+        next[i as usize] += 1;
+    }
+    for row in start.windows(2) {
+        check[row[0]..row[1]].sort_unstable_by_key(|&(_, j, _)| j);
+    }
     let entries: Vec<(u32, u32)> = check.iter().map(|&(i, j, _)| (i, j)).collect();
     matrix.trace(&entries);
     for row in check.chunk_by(|a, b| a.0 == b.0) {
