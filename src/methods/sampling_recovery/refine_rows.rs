@@ -354,12 +354,11 @@ pub fn refine_rows(
         // Whether a key is above ε_row × the row's total (a NaN key is not).
         let above = |key: f32| key > bar;
         let point = CutPoint::new(ctx, tree, &matrix.points[i]);
-        // The nodes whose loose bound is above it get their exact bound now (or their peak
-        // bound, where that is not): where none is above it either, the refinement would only
-        // tighten them and stop, so no heap.
-        let block_keys = &loose.keys[(i / BLOCK) * n..][..n];
+        // The nodes whose loose bound is above it get their exact bound now (or a stage of it,
+        // where that is not above it): where none is above it either, the refinement would
+        // only tighten them and stop, so no heap.
         keys.clear();
-        keys.extend_from_slice(block_keys);
+        keys.extend_from_slice(&loose.keys[(i / BLOCK) * n..][..n]);
         exact.fill(false);
         let mut split_any = false;
         for (j, key) in keys.iter_mut().enumerate() {
