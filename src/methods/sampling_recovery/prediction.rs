@@ -786,14 +786,7 @@ pub fn correct(
         return (votes, trace);
     }
     // Each column's agreement, for both passes (nothing is traced until the end).
-    let mut column = ColumnSeen::default();
-    let agreements: Vec<ColumnAgreement> = (0..n)
-        .map(|j| {
-            let mut agree = ColumnAgreement::default();
-            predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
-            agree
-        })
-        .collect();
+    let agreements = agreements(matrix, predictor);
     // The unlike rows as bit sets of 64 rows.
     let unlike: Vec<u64> = unlike_rows(matrix, &predictor.bits, &agreements, row_threshold)
         .chunks(64)
@@ -829,6 +822,18 @@ pub fn correct(
 pub struct Votes {
     decided: Vec<u64>,
     visible: Vec<u64>,
+}
+
+/// Every column's agreement ([`Predictor::agreement`]).
+fn agreements(matrix: &Reduced, predictor: &Predictor) -> Vec<ColumnAgreement> {
+    let mut column = ColumnSeen::default();
+    (0..matrix.n)
+        .map(|j| {
+            let mut agree = ColumnAgreement::default();
+            predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
+            agree
+        })
+        .collect()
 }
 
 /// Set in the bit set `words` the bits of `word` from bit `k` on (bit b of `word` as bit k + b;
@@ -1396,14 +1401,7 @@ mod tests {
             let large = m * n > 1000;
             assert!(!large || (flipped_visible > 50 && flipped_blocked > 50));
             let predictor = Predictor::new(&matrix, &keys, &neighbours, &nearby);
-            let mut column = ColumnSeen::default();
-            let agreements: Vec<ColumnAgreement> = (0..n)
-                .map(|j| {
-                    let mut agree = ColumnAgreement::default();
-                    predictor.agreement(j, matrix.column_states(j), &mut column, &mut agree);
-                    agree
-                })
-                .collect();
+            let agreements = agreements(&matrix, &predictor);
             // The plain scan: every entry, its state and its column's agreement.
             let (mut bad, mut all) = (vec![0.0f64; m], vec![0.0f64; m]);
             for (j, agree) in agreements.iter().enumerate() {
