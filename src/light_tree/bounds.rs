@@ -96,12 +96,13 @@ impl Receiver {
     /// `bound` itself: the stages' bounds are then not computed).
     #[inline(always)]
     fn stages(&self, node: &Node, d_min2: f32, stands_in: impl Fn(f32) -> bool) -> Staged {
-        let peak = self.peak_bound(node, d_min2);
-        if stands_in(peak) {
-            return Staged::Below(peak);
-        }
+        // The node's intensity through the BRDF's peak: the stages drop the angles from it.
+        let peak = luminance(node.intensity * (self.diffuse + self.glossy));
         let glossy = self.glossy.max_element() > 0.0;
         if node.kind == VplKind::Directional {
+            if stands_in(peak) {
+                return Staged::Below(peak);
+            }
             let ni = Cone::direction(self.n);
             let cos_i = max_cos_cone_cone(&ni, &node.cone);
             if cos_i <= 0.0 {
@@ -116,13 +117,16 @@ impl Receiver {
                 luminance(node.intensity * (self.diffuse + self.glossy * lobe)) * cos_i,
             );
         }
+        let d2 = box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2);
+        if stands_in(peak / d2) {
+            return Staged::Below(peak / d2);
+        }
         let (lo, hi) = (node.lo - self.x, node.hi - self.x);
         let cos_i = self.n_frame.max_cos_in_box(lo, hi);
         if cos_i <= 0.0 {
             return Staged::Exact(0.0);
         }
-        let d2 = box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2);
-        let angled = luminance(node.intensity * (self.diffuse + self.glossy)) * cos_i / d2;
+        let angled = peak * cos_i / d2;
         if stands_in(angled) {
             return Staged::Below(angled);
         }
@@ -152,11 +156,10 @@ impl Receiver {
     /// rounding is monotone), so it may stand for `bound` where it is already small enough.
     #[inline]
     pub fn peak_bound(&self, node: &Node, d_min2: f32) -> f32 {
-        let peak = luminance(node.intensity * (self.diffuse + self.glossy));
-        if node.kind == VplKind::Directional {
-            return peak;
+        // The first stage, always taken.
+        match self.stages(node, d_min2, |_| true) {
+            Staged::Exact(b) | Staged::Below(b) => b,
         }
-        peak / box_distance2(node.lo, node.hi, self.x, self.x).max(d_min2)
     }
 }
 
@@ -263,8 +266,9 @@ impl GatherCluster {
         }
         let d2 = box_distance2(node.lo, node.hi, self.lo, self.hi).max(d_min2);
         let peak = luminance(node.intensity * (self.diffuse_max + self.glossy_max));
-        if stands_in(peak / d2) {
-            return Staged::Below(peak / d2);
+        let distant = peak / d2;
+        if stands_in(distant) {
+            return Staged::Below(distant);
         }
         // Vectors from any gather point to any VPL lie in [L.lo − G.hi, L.hi − G.lo].
         let (lo, hi) = (node.lo - self.hi, node.hi - self.lo);
@@ -272,8 +276,9 @@ impl GatherCluster {
         if cos_i <= 0.0 {
             return Staged::Exact(0.0);
         }
-        if stands_in(peak * cos_i / d2) {
-            return Staged::Below(peak * cos_i / d2);
+        let angled = peak * cos_i / d2;
+        if stands_in(angled) {
+            return Staged::Below(angled);
         }
         let cos_j = match node.kind {
             VplKind::Oriented => max_cos_cone_box_in(&node.cone, &node.frame, -hi, -lo),

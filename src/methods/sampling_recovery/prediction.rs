@@ -775,10 +775,10 @@ pub fn correct(
                 if matrix.state[k] != Entry::Unknown {
                     continue;
                 }
-                let v = predictor.vote_of(i, j);
-                debug_assert_ne!(decide(v, false), Decision::Trace);
+                let decision = decide(predictor.vote_of(i, j), false);
+                debug_assert_ne!(decision, Decision::Trace);
                 votes.decided[k / 64] |= 1 << (k % 64);
-                if decide(v, false) == Decision::Visible {
+                if decision == Decision::Visible {
                     votes.visible[k / 64] |= 1 << (k % 64);
                 }
             }

@@ -154,6 +154,7 @@ fn block_bounds(
         keys,
         staged,
         blocks,
+        n,
         d_min2,
     }
 }
@@ -167,14 +168,16 @@ struct Loose {
     staged: Vec<bool>,
     /// The blocks' clusters.
     blocks: Vec<GatherCluster>,
+    /// Nodes of the slice's cut.
+    n: usize,
     d_min2: f32,
 }
 
 impl Loose {
     /// The key of node `node`, column `j`, at block `b` as a row tightens it: the block's own
     /// bound where a staged one stood in, else the key.
-    fn tight(&self, b: usize, j: usize, n: usize, node: &Node) -> f32 {
-        let k = b * n + j;
+    fn tight(&self, b: usize, j: usize, node: &Node) -> f32 {
+        let k = b * self.n + j;
         if self.staged[k] {
             self.blocks[b].bound(node, self.d_min2) * LOOSE_MARGIN
         } else {
@@ -410,7 +413,7 @@ pub fn refine_rows(
                 // are evaluated exactly).
                 let j = column_of(top.id)?;
                 (!std::mem::replace(&mut exact[j], true)).then(|| {
-                    let block = loose.tight(i / BLOCK, j, n, tree.node(top.id));
+                    let block = loose.tight(i / BLOCK, j, tree.node(top.id));
                     point.bound(top.id).min(block)
                 })
             },
@@ -428,14 +431,17 @@ pub fn refine_rows(
                 // then marked as made (−∞); the others stay held.
                 let mut left = f32::NEG_INFINITY;
                 for (j, key) in keys.iter_mut().enumerate() {
-                    if !above(*key) && *key > threshold {
+                    if above(*key) {
+                        continue;
+                    }
+                    if *key > threshold {
                         out.push(Ranked {
                             key: *key,
                             id: nodes[j],
                             item: estimate(m, i, j),
                         });
                         *key = f32::NEG_INFINITY;
-                    } else if !above(*key) {
+                    } else {
                         left = left.max(*key);
                     }
                 }
