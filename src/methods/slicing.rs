@@ -61,6 +61,41 @@ pub fn slices(keys: &[RowKey], slice_size: usize) -> Vec<Vec<u32>> {
     out
 }
 
+/// `f(s, slice)` of every slice, in parallel, in slice order: the slices are handed out one at a
+/// time to whichever thread is free, the largest first (their size is the guess of their
+/// cost). A slice's work depends on its index only, so the results do not depend on which
+/// thread did what.
+///
+/// A parallel iterator over the slices splits them into halves, one per thread, so a thread
+/// could end with the large ones and the other wait: on the glossy floor (25 slices of 259–894
+/// rows, 100k VPLs, 2 threads) sampling-recovery's slices kept the threads busy for 78 % of
+/// their wall time.
+pub fn map_largest_first<T, F>(slices: &[Vec<u32>], f: F) -> Vec<T>
+where
+    T: Send,
+    F: Fn(usize, &[u32]) -> T + Sync,
+{
+    let mut order: Vec<usize> = (0..slices.len()).collect();
+    order.sort_by_key(|&s| std::cmp::Reverse(slices[s].len()));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: Vec<Vec<(usize, T)>> = rayon::broadcast(|_| {
+        let mut mine = Vec::new();
+        loop {
+            let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(&s) = order.get(k) else { break };
+            mine.push((s, f(s, &slices[s])));
+        }
+        mine
+    });
+    let mut out: Vec<Option<T>> = std::iter::repeat_with(|| None).take(slices.len()).collect();
+    for (s, r) in done.into_iter().flatten() {
+        out[s] = Some(r);
+    }
+    out.into_iter()
+        .map(|r| r.expect("every slice is taken by one thread"))
+        .collect()
+}
+
 /// The slices of the smallest size that gives at most `count` of them (at least one slice):
 /// as many slices as the kd-tree can make without exceeding `count`.
 ///
@@ -168,6 +203,31 @@ mod tests {
         let s = slices(&same, 300);
         assert!(s.iter().all(|x| x.len() <= 300));
         assert_eq!(s.iter().map(Vec::len).sum::<usize>(), 1000);
+    }
+
+    /// Every slice once, its result in slice order, on one thread and on several.
+    #[test]
+    fn slices_are_mapped_once_each_in_order() {
+        let slices: Vec<Vec<u32>> = (0..37u32)
+            .map(|s| (0..(s * 7919) % 23 + 1).collect())
+            .collect();
+        let want: Vec<(usize, usize)> = slices.iter().map(Vec::len).enumerate().collect();
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let calls = std::sync::atomic::AtomicUsize::new(0);
+            let got = pool.install(|| {
+                map_largest_first(&slices, |s, rows| {
+                    calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    (s, rows.len())
+                })
+            });
+            assert_eq!(got, want, "{threads} threads");
+            assert_eq!(calls.into_inner(), slices.len());
+        }
+        assert!(map_largest_first(&[], |s, _| s).is_empty());
     }
 
     #[test]

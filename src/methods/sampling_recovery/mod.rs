@@ -107,7 +107,6 @@ pub mod shade;
 use std::time::Instant;
 
 use glam::{DVec3, Vec3};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use self::matrix::{Entry, Reduced};
@@ -400,15 +399,11 @@ impl SamplingRecovery {
         let slicing_seconds = start.elapsed().as_secs_f64();
 
         let bar = ctx.progress.bar(slices.len() as u64, "slices");
-        let results: Vec<SliceResult> = slices
-            .par_iter()
-            .enumerate()
-            .map(|(s, rows)| {
-                let r = self.slice(ctx, tree, &keys, rows, s as u64, members);
-                bar.inc(1);
-                r
-            })
-            .collect();
+        let results: Vec<SliceResult> = slicing::map_largest_first(&slices, |s, rows| {
+            let r = self.slice(ctx, tree, &keys, rows, s as u64, members);
+            bar.inc(1);
+            r
+        });
         bar.finish_and_clear();
         let wall = start.elapsed().as_secs_f64() - slicing_seconds;
 
