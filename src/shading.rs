@@ -231,7 +231,8 @@ impl ShadingPoint {
 /// in structure-of-arrays form: a column of a reduced matrix (one VPL against every row) with
 /// the direction, the cosines and the distance found for several rows at once (the loop
 /// vectorises: selects, no branches), then the diffuse rows' `U` from their BRDF and the glossy
-/// rows' one by one. The same operations in the same order as `unshadowed`, so the same values.
+/// rows' one by one from the direction the first pass found, those with `U` = 0 skipped. The
+/// same operations in the same order as `unshadowed`, so the same values.
 pub struct ShadingRows {
     points: Vec<ShadingPoint>,
     position: [Vec<f32>; 3],
@@ -240,6 +241,8 @@ pub struct ShadingRows {
     glossy: Vec<u32>,
     /// Per row, the geometry term of the current column (0 where `U` is 0).
     geometry: Vec<f32>,
+    /// Per row, the unit direction to the current column's VPL (where `geometry` is not 0).
+    wi: [Vec<f32>; 3],
 }
 
 impl ShadingRows {
@@ -261,6 +264,7 @@ impl ShadingRows {
                 .filter(|&i| points[i as usize].bsdf.lobe.is_some())
                 .collect(),
             geometry: vec![0.0; points.len()],
+            wi: std::array::from_fn(|_| vec![0.0; points.len()]),
             points,
         }
     }
@@ -272,7 +276,10 @@ impl ShadingRows {
         let [nx, ny, nz] = &self.normal;
         let (x, y, z, nx, ny, nz) = (&x[..m], &y[..m], &z[..m], &nx[..m], &ny[..m], &nz[..m]);
         let geometry = &mut self.geometry[..m];
+        let [wx_, wy_, wz_] = &mut self.wi;
+        let (wx_, wy_, wz_) = (&mut wx_[..m], &mut wy_[..m], &mut wz_[..m]);
         let (p, vn) = (vpl.position, vpl.normal);
+        let directional = vpl.kind == VplKind::Directional;
         match vpl.kind {
             VplKind::Directional => {
                 for i in 0..m {
@@ -287,6 +294,7 @@ impl ShadingRows {
                     let d2 = (dx * dx + dy * dy) + dz * dz;
                     let len = d2.sqrt();
                     let (wx, wy, wz) = (dx / len, dy / len, dz / len);
+                    (wx_[i], wy_[i], wz_[i]) = (wx, wy, wz);
                     let cos_i = (nx[i] * wx + ny[i] * wy) + nz[i] * wz;
                     let cos_j = -((vn.x * wx + vn.y * wy) + vn.z * wz);
                     let g = if oriented {
@@ -310,7 +318,16 @@ impl ShadingRows {
                 }),
         );
         for &i in &self.glossy {
-            out[start + i as usize] = self.points[i as usize].unshadowed(vpl, d_min2);
+            let i = i as usize;
+            let g = self.geometry[i];
+            if g == 0.0 {
+                continue;
+            }
+            let wi = match directional {
+                true => vn,
+                false => Vec3::new(self.wi[0][i], self.wi[1][i], self.wi[2][i]),
+            };
+            out[start + i] = vpl.intensity * self.points[i].bsdf.eval(wi) * g;
         }
     }
 }
