@@ -276,8 +276,8 @@ impl ShadingRows {
         let [nx, ny, nz] = &self.normal;
         let (x, y, z, nx, ny, nz) = (&x[..m], &y[..m], &z[..m], &nx[..m], &ny[..m], &nz[..m]);
         let geometry = &mut self.geometry[..m];
-        let [wx_, wy_, wz_] = &mut self.wi;
-        let (wx_, wy_, wz_) = (&mut wx_[..m], &mut wy_[..m], &mut wz_[..m]);
+        let [to_x, to_y, to_z] = &mut self.wi;
+        let (to_x, to_y, to_z) = (&mut to_x[..m], &mut to_y[..m], &mut to_z[..m]);
         let (p, vn) = (vpl.position, vpl.normal);
         let directional = vpl.kind == VplKind::Directional;
         match vpl.kind {
@@ -294,7 +294,7 @@ impl ShadingRows {
                     let d2 = (dx * dx + dy * dy) + dz * dz;
                     let len = d2.sqrt();
                     let (wx, wy, wz) = (dx / len, dy / len, dz / len);
-                    (wx_[i], wy_[i], wz_[i]) = (wx, wy, wz);
+                    (to_x[i], to_y[i], to_z[i]) = (wx, wy, wz);
                     let cos_i = (nx[i] * wx + ny[i] * wy) + nz[i] * wz;
                     let cos_j = -((vn.x * wx + vn.y * wy) + vn.z * wz);
                     let g = if oriented {
