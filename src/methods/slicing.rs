@@ -78,7 +78,7 @@ where
     let mut order: Vec<usize> = (0..slices.len()).collect();
     order.sort_by_key(|&s| std::cmp::Reverse(slices[s].len()));
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let done: Vec<Vec<(usize, T)>> = rayon::broadcast(|_| {
+    let mut done: Vec<(usize, T)> = rayon::broadcast(|_| {
         let mut mine = Vec::new();
         loop {
             let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -86,14 +86,12 @@ where
             mine.push((s, f(s, &slices[s])));
         }
         mine
-    });
-    let mut out: Vec<Option<T>> = std::iter::repeat_with(|| None).take(slices.len()).collect();
-    for (s, r) in done.into_iter().flatten() {
-        out[s] = Some(r);
-    }
-    out.into_iter()
-        .map(|r| r.expect("every slice is taken by one thread"))
-        .collect()
+    })
+    .into_iter()
+    .flatten()
+    .collect();
+    done.sort_unstable_by_key(|&(s, _)| s);
+    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// The slices of the smallest size that gives at most `count` of them (at least one slice):
