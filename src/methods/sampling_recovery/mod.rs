@@ -811,18 +811,15 @@ fn estimated_radiance(matrix: &Reduced) -> f64 {
     let mut total = 0.0;
     for j in 0..matrix.n {
         let (mut traced_u, mut visible_u, mut unknown_u) = (0.0f64, 0.0f64, 0.0f64);
-        for i in 0..matrix.m {
-            let k = matrix.at(i, j);
-            let u = matrix.u[k] as f64;
-            match matrix.state[k] {
-                Entry::Zero => {}
-                Entry::Unknown => unknown_u += u,
-                Entry::Visible => {
-                    traced_u += u;
-                    visible_u += u;
-                }
-                Entry::Blocked => traced_u += u,
-            }
+        let at = matrix.at(0, j);
+        let (u, state) = (&matrix.u[at..][..matrix.m], &matrix.state[at..][..matrix.m]);
+        // Selects, not branches on the states (a mixed column mispredicts them): adding 0 to a
+        // sum of U ≥ 0 leaves it as it was, so the sums are those of the branches.
+        for (&u, &e) in u.iter().zip(state) {
+            let u = u as f64;
+            unknown_u += if e == Entry::Unknown { u } else { 0.0 };
+            traced_u += if e.is_sampled() { u } else { 0.0 };
+            visible_u += if e == Entry::Visible { u } else { 0.0 };
         }
         let share = if traced_u > 0.0 {
             visible_u / traced_u

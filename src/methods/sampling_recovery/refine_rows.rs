@@ -275,6 +275,29 @@ fn verify(
     entries.len() as u64
 }
 
+/// The largest of `keys` not above `bar` (−∞ if none; NaN keys are skipped, as
+/// [`f32::max`] skips them). In [`LANES`] independent maxima: a single running maximum over
+/// a row's few hundred keys is a chain of dependent steps, 4 % of a one-thread profile of the
+/// many small lights at 100k VPLs when it ran inside the loop that fills the heap.
+fn largest_not_above(keys: &[f32], bar: f32) -> f32 {
+    let held = |k: f32| if k > bar { f32::NEG_INFINITY } else { k };
+    let mut lanes = [f32::NEG_INFINITY; LANES];
+    let mut chunks = keys.chunks_exact(LANES);
+    for chunk in &mut chunks {
+        for (lane, &k) in lanes.iter_mut().zip(chunk) {
+            *lane = lane.max(held(k));
+        }
+    }
+    let rest = chunks
+        .remainder()
+        .iter()
+        .fold(f32::NEG_INFINITY, |a, &k| a.max(held(k)));
+    lanes.iter().fold(rest, |a, &b| a.max(b))
+}
+
+/// Independent maxima in [`largest_not_above`].
+const LANES: usize = 8;
+
 /// What the refinement did to a slice.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RowRefinement {
@@ -387,7 +410,7 @@ pub fn refine_rows(
         // are held with the rest of the row's total, their entries made (a walk across the
         // column-major matrix) only if the total falls far enough for one to be split.
         cut.clear();
-        let (mut pushed, mut pushed_sum, mut held_max) = (0, DVec3::ZERO, f32::NEG_INFINITY);
+        let (mut pushed, mut pushed_sum) = (0, DVec3::ZERO);
         for (j, &key) in keys.iter().enumerate() {
             if above(key) {
                 let item = estimate(matrix, i, j);
@@ -398,10 +421,9 @@ pub fn refine_rows(
                     id: nodes[j],
                     item,
                 });
-            } else {
-                held_max = held_max.max(key);
             }
         }
+        let held_max = largest_not_above(&keys, bar);
         cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max);
         let mut rays = 0u32;
         let mut splits = 0usize;
@@ -429,23 +451,17 @@ pub fn refine_rows(
             |threshold, out| {
                 // The held nodes (keys not above the bar) above the threshold join, their keys
                 // then marked as made (−∞); the others stay held.
-                let mut left = f32::NEG_INFINITY;
                 for (j, key) in keys.iter_mut().enumerate() {
-                    if above(*key) {
-                        continue;
-                    }
-                    if *key > threshold {
+                    if !above(*key) && *key > threshold {
                         out.push(Ranked {
                             key: *key,
                             id: nodes[j],
                             item: estimate(m, i, j),
                         });
                         *key = f32::NEG_INFINITY;
-                    } else {
-                        left = left.max(*key);
                     }
                 }
-                left
+                largest_not_above(&keys[..], bar)
             },
         );
         if splits == 0 {
@@ -478,6 +494,36 @@ mod tests {
     use crate::shading::unshadowed;
     use crate::vpl::Vpl;
     use crate::warp::sample_sphere;
+
+    /// [`largest_not_above`] is the running maximum over the keys not above the bar, for
+    /// every length (whole lanes and a remainder), with NaN keys and keys above the bar left
+    /// out, and −∞ where none is left.
+    #[test]
+    fn largest_not_above_is_the_running_maximum() {
+        let mut r = Rng::new(5, Domain::Method, 0);
+        for len in 0..40 {
+            let keys: Vec<f32> = (0..len)
+                .map(|k| match k % 7 {
+                    3 => f32::NAN,
+                    5 => 10.0 + r.next_f32(),
+                    _ => r.next_f32(),
+                })
+                .collect();
+            for bar in [0.5, 2.0, 10.5, -1.0] {
+                let mut expect = f32::NEG_INFINITY;
+                for &k in &keys {
+                    if k <= bar || k.is_nan() {
+                        expect = expect.max(k);
+                    }
+                }
+                assert_eq!(
+                    largest_not_above(&keys, bar),
+                    expect,
+                    "{len} keys, bar {bar}"
+                );
+            }
+        }
+    }
 
     /// Check `block_bounds` of `points` at every row: every key bounds the node's entries at
     /// every row of its block; and a key above the smallest bar of its block's rows is that

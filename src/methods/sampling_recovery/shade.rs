@@ -38,6 +38,22 @@ pub fn visibility(
 /// else from the predictions `guesses`.
 pub fn shade(matrix: &Reduced, guesses: &Guesses, recovery: Option<&Separated>) -> Vec<Vec3> {
     let mut radiance = vec![DVec3::ZERO; matrix.m];
+    if recovery.is_none() {
+        // V̂ is 1 or 0: each entry adds its U or nothing, by a select rather than branches
+        // on the states (a mixed column mispredicts them); adding 0 leaves a row's sum as the
+        // branches left it.
+        for j in 0..matrix.n {
+            let at = matrix.at(0, j);
+            let state = &matrix.state[at..][..matrix.m];
+            let u_rgb = &matrix.u_rgb[at..][..matrix.m];
+            for (i, (row, (&e, &u))) in radiance.iter_mut().zip(state.iter().zip(u_rgb)).enumerate()
+            {
+                let lit = e == Entry::Visible || (e == Entry::Unknown && guesses.visible(at + i));
+                *row += if lit { u.as_dvec3() } else { DVec3::ZERO };
+            }
+        }
+        return radiance.into_iter().map(|r| r.as_vec3()).collect();
+    }
     for j in 0..matrix.n {
         for (i, row) in radiance.iter_mut().enumerate() {
             let k = matrix.at(i, j);
