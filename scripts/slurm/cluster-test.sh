@@ -10,7 +10,10 @@ here=$(cd "$(dirname "$0")" && pwd)
 bin=$(realpath "${MANYLIGHTS:?set MANYLIGHTS to the manylights binary}")
 export MANYLIGHTS=$bin
 scene=$(realpath "$here/../../scenes/cornell-box/cornell-box.toml")
-flags=(--tile-size 128 --vpls 3000)
+# Brute force, so that a task runs for seconds (8000 VPLs: about 4.4 s on one thread here) and
+# run 2 finds it running: sampling-recovery's tasks took 0.45 s and one finished before its
+# process was found (every method's tiles merge byte for byte in tests/tiles.rs).
+flags=(--tile-size 128 --vpls 8000 --method brute)
 tmp=$(mktemp -d /tmp/manylights-slurm-test-XXXXXX)
 chmod 755 "$tmp" # munged runs as munge and keeps its files under it
 export MANYLIGHTS_SLURM_DIR=$tmp/cluster
