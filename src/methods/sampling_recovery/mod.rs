@@ -666,8 +666,9 @@ impl SamplingRecovery {
             // row's radiance).
             let mut shaded: Vec<(u32, u32, Vec3)> = Vec::new();
             // The rays each of them traces to its row's largest columns: (its place in
-            // `shaded`, the column, its own U of that column).
-            let mut checks: Vec<(u32, u32, Vec3)> = Vec::new();
+            // `shaded`, the column). Its own U of the column is found only where its
+            // visibility differs from the row's.
+            let mut checks: Vec<(u32, u32)> = Vec::new();
             let mut receivers = Vec::new();
             let mut values = Vec::new();
             let mut others: Vec<u32> = Vec::new();
@@ -701,7 +702,7 @@ impl SamplingRecovery {
                     &mut values,
                 );
                 let top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
-                for ((&q, v), receiver) in others.iter().zip(&values).zip(&receivers) {
+                for (&q, v) in others.iter().zip(&values) {
                     let v = match *v {
                         shade::Member::Row => radiance[k],
                         shade::Member::Own(v) => v,
@@ -713,11 +714,7 @@ impl SamplingRecovery {
                     };
                     let at = shaded.len() as u32;
                     shaded.push((q, k as u32, v));
-                    for &j in &top {
-                        let u =
-                            receiver.unshadowed(&matrix.columns[j as usize], ctx.shading.d_min2);
-                        checks.push((at, j, u));
-                    }
+                    checks.extend(top.iter().map(|&j| (at, j)));
                 }
             }
             lap(&mut times, 6);
@@ -729,20 +726,25 @@ impl SamplingRecovery {
             let mut rays = Vec::new();
             for chunk in checks.chunks(256) {
                 rays.clear();
-                rays.extend(chunk.iter().map(|&(at, j, _)| {
+                rays.extend(chunk.iter().map(|&(at, j)| {
                     let q = shaded[at as usize].0;
                     crate::shading::shadow_ray(&m.points[q as usize], &matrix.columns[j as usize])
                 }));
                 blocked.clear();
                 blocked.resize(chunk.len(), false);
                 ctx.tracer.occluded(&rays, &mut blocked);
-                for (&(at, j, u), &b) in chunk.iter().zip(&blocked) {
-                    let k = shaded[at as usize].1;
+                for (&(at, j), &b) in chunk.iter().zip(&blocked) {
+                    let (q, k, _) = shaded[at as usize];
                     matrix.rays[k as usize] += 1;
                     let e = matrix.at(k as usize, j as usize);
                     let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
                     let seen = if b { 0.0 } else { 1.0 };
                     if seen != v {
+                        let gp = &m.points[q as usize];
+                        let receiver =
+                            ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize]);
+                        let u =
+                            receiver.unshadowed(&matrix.columns[j as usize], ctx.shading.d_min2);
                         let d = &mut differs[at as usize];
                         d.0 += u.as_dvec3() * (seen - v);
                         d.1 += luminance(u) as f64 * (seen - v).abs();
