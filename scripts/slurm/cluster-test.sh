@@ -10,7 +10,7 @@ here=$(cd "$(dirname "$0")" && pwd)
 bin=$(realpath "${MANYLIGHTS:?set MANYLIGHTS to the manylights binary}")
 export MANYLIGHTS=$bin
 scene=$(realpath "$here/../../scenes/cornell-box/cornell-box.toml")
-# Brute force, so that a task runs for seconds (8000 VPLs: about 4.4 s on one thread here) and
+# Brute force, so that a task runs for seconds (8000 VPLs: 4.5 s a task on one thread here) and
 # run 2 finds it running: sampling-recovery's tasks took 0.45 s and one finished before its
 # process was found (every method's tiles merge byte for byte in tests/tiles.rs).
 flags=(--tile-size 128 --vpls 8000 --method brute)
