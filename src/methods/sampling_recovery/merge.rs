@@ -31,7 +31,9 @@
 //! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
 //! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
 //! changing inside a pixel (the dragons' scales, the lamps' edges): so each point also traces
-//! its rays to the row's 8 largest columns and is shaded with its own visibility of them; one
+//! its rays to the row's 8 largest columns and is shaded with its own visibility of them
+//! (three points spread over the row first, the others only where one of those sees a column
+//! otherwise than the row: [`spread`], `CHECKED_FIRST` in `mod.rs`); one
 //! whose differences there carry more than 1 % of the row's radiance, whose own U of those
 //! columns is more than 50 % off the row's (a glossy lobe), or that sees VPLs the row is just
 //! behind (and every point takes its own U of the columns whose VPL's plane passes through
@@ -160,6 +162,34 @@ pub fn merge(gather: &GatherPoints) -> Option<Merged> {
     })
 }
 
+/// Which of `positions` (a merged row's points) to check first: `count` of them spread over
+/// the row, each the farthest from `from` (the row's point) and from those already chosen
+/// (ties: the first), as flags in the order of `positions`; all where there are at most
+/// `count`. A straight shadow edge across the pixel that parts its points parts these too,
+/// but for a corner it cuts off; a thin shadow (a slat's) may pass between them.
+pub fn spread(positions: &[Vec3], from: Vec3, count: usize) -> Vec<bool> {
+    if positions.len() <= count {
+        return vec![true; positions.len()];
+    }
+    let mut chosen = vec![false; positions.len()];
+    let mut gap: Vec<f32> = positions.iter().map(|p| p.distance_squared(from)).collect();
+    for _ in 0..count {
+        let mut best = None;
+        for (i, &d) in gap.iter().enumerate() {
+            if !chosen[i] && best.is_none_or(|(_, b)| d > b) {
+                best = Some((i, d));
+            }
+        }
+        let Some((i, _)) = best else { break };
+        chosen[i] = true;
+        let at = positions[i];
+        for (g, p) in gap.iter_mut().zip(positions) {
+            *g = g.min(p.distance_squared(at));
+        }
+    }
+    chosen
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,5 +265,35 @@ mod tests {
             point(1, Vec3::ZERO, Vec3::Y, 0, 1),
         ]);
         assert!(merge(&g).is_none());
+    }
+    #[test]
+    fn spread_picks_far_apart_points_first() {
+        let p = |x: f32, y: f32| Vec3::new(x, y, 0.0);
+        // A 2 × 4 grid of a pixel's points, the row's point at its centre.
+        let points = [
+            p(0.0, 0.0),
+            p(1.0, 0.0),
+            p(2.0, 0.0),
+            p(3.0, 0.0),
+            p(0.0, 1.0),
+            p(1.0, 1.0),
+            p(2.0, 1.0),
+            p(3.0, 1.0),
+        ];
+        let chosen = spread(&points, p(1.5, 0.5), 3);
+        // The corners, each 2.5 (squared) from the row's point: (0, 0), the first of four;
+        // then (3, 0) and (3, 1) are still 2.5 from the row's point, the nearest seen: the
+        // first; then (0, 1) and (3, 1) are each 1 from a chosen corner: the first.
+        assert_eq!(
+            chosen,
+            [true, false, false, true, true, false, false, false]
+        );
+        // Fewer points than the count: all.
+        assert_eq!(spread(&points[..2], p(0.0, 0.0), 3), [true, true]);
+        // A point at the row's own place is never first, and NaN-free inputs choose exactly
+        // `count`.
+        let chosen = spread(&points, p(0.0, 0.0), 4);
+        assert!(!chosen[0]);
+        assert_eq!(chosen.iter().filter(|&&c| c).count(), 4);
     }
 }

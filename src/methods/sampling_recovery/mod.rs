@@ -326,6 +326,15 @@ impl Method for SamplingRecovery {
 /// the row's radiance, it is rendered again as a row of its own.
 pub const APART_SHARE: f64 = 0.01;
 
+/// How many of a merged row's points check the row's largest columns first
+/// ([`merge::spread`]); its other points check them only where one of these sees a column
+/// otherwise than the row. At 8 spp (128², 10k VPLs, α 0.02, ρ₀ 0.02, ε_row 0.3 and 0.1),
+/// against checking from every point: 37–40 % fewer shadow rays on the Cornell box, 11–45 %
+/// fewer on the stress scenes, for a relative MSE within 2 % (the most: the slats, 3.51e-7 for
+/// 3.45e-7, whose thin shadows may pass between the points checked first); 2 first points
+/// gave the slats 3.73e-7 and a worst pixel of 0.47 for 0.30.
+pub const CHECKED_FIRST: usize = 3;
+
 /// What [`SamplingRecovery::render_rows`] gives: the rows' output, and for merged rows the
 /// points shaded on their own.
 struct RowsOutput {
@@ -665,10 +674,17 @@ impl SamplingRecovery {
             // in the slice and its radiance so far (its own U with the row's V̂, or the
             // row's radiance).
             let mut shaded: Vec<(u32, u32, Vec3)> = Vec::new();
-            // The rays each of them traces to its row's largest columns: (its place in
-            // `shaded`, the column). Its own U of the column is found only where its
-            // visibility differs from the row's.
+            // The rays they trace to their row's largest columns: (a place in `shaded`, the
+            // column). First from [`CHECKED_FIRST`] points of each row spread over it; from
+            // its other points (`later`) only where one of those sees a column otherwise
+            // than the row. A point's own U of a column is found only where its visibility
+            // differs from the row's.
             let mut checks: Vec<(u32, u32)> = Vec::new();
+            let mut later: Vec<u32> = Vec::new();
+            // Per merged row: its largest columns, and where its points start in `later`.
+            let mut groups: Vec<(Vec<u32>, usize)> = Vec::new();
+            let mut group_of: Vec<u32> = Vec::new();
+            let mut positions = Vec::new();
             let mut receivers = Vec::new();
             let mut values = Vec::new();
             let mut others: Vec<u32> = Vec::new();
@@ -702,6 +718,7 @@ impl SamplingRecovery {
                     &mut values,
                 );
                 let top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
+                let first = shaded.len();
                 for (&q, v) in others.iter().zip(&values) {
                     let v = match *v {
                         shade::Member::Row => radiance[k],
@@ -712,42 +729,76 @@ impl SamplingRecovery {
                             continue;
                         }
                     };
-                    let at = shaded.len() as u32;
                     shaded.push((q, k as u32, v));
-                    checks.extend(top.iter().map(|&j| (at, j)));
+                    group_of.push(groups.len() as u32);
                 }
+                positions.clear();
+                positions.extend(
+                    shaded[first..]
+                        .iter()
+                        .map(|&(q, _, _)| m.points[q as usize].position),
+                );
+                let chosen = merge::spread(&positions, at.position, CHECKED_FIRST);
+                let waiting = later.len();
+                for (at, &now) in (first as u32..).zip(&chosen) {
+                    if now {
+                        checks.extend(top.iter().map(|&j| (at, j)));
+                    } else {
+                        later.push(at);
+                    }
+                }
+                groups.push((top, waiting));
             }
+            groups.push((Vec::new(), later.len()));
             lap(&mut times, 6);
             // Each point's visibility of its row's largest columns: where it differs from
             // the row's, the point is shaded with its own; a point whose differences carry
             // more than [`APART_SHARE`] of its row's radiance is rendered as a row of its own.
             let mut differs = vec![(DVec3::ZERO, 0.0f64); shaded.len()];
+            // Per merged row, whether a check has seen a column otherwise than the row.
+            let mut disagree = vec![false; groups.len()];
             let mut blocked = Vec::new();
             let mut rays = Vec::new();
-            for chunk in checks.chunks(256) {
-                rays.clear();
-                rays.extend(chunk.iter().map(|&(at, j)| {
-                    let q = shaded[at as usize].0;
-                    crate::shading::shadow_ray(&m.points[q as usize], &matrix.columns[j as usize])
-                }));
-                blocked.clear();
-                blocked.resize(chunk.len(), false);
-                ctx.tracer.occluded(&rays, &mut blocked);
-                for (&(at, j), &b) in chunk.iter().zip(&blocked) {
-                    let (q, k, _) = shaded[at as usize];
-                    matrix.rays[k as usize] += 1;
-                    let e = matrix.at(k as usize, j as usize);
-                    let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
-                    let seen = if b { 0.0 } else { 1.0 };
-                    if seen != v {
-                        let gp = &m.points[q as usize];
-                        let receiver =
-                            ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize]);
-                        let u =
-                            receiver.unshadowed(&matrix.columns[j as usize], ctx.shading.d_min2);
-                        let d = &mut differs[at as usize];
-                        d.0 += u.as_dvec3() * (seen - v);
-                        d.1 += luminance(u) as f64 * (seen - v).abs();
+            for pass in 0..2 {
+                if pass == 1 {
+                    checks.clear();
+                    for (g, w) in groups.windows(2).enumerate() {
+                        if disagree[g] {
+                            for &at in &later[w[0].1..w[1].1] {
+                                checks.extend(w[0].0.iter().map(|&j| (at, j)));
+                            }
+                        }
+                    }
+                }
+                for chunk in checks.chunks(256) {
+                    rays.clear();
+                    rays.extend(chunk.iter().map(|&(at, j)| {
+                        let q = shaded[at as usize].0;
+                        crate::shading::shadow_ray(
+                            &m.points[q as usize],
+                            &matrix.columns[j as usize],
+                        )
+                    }));
+                    blocked.clear();
+                    blocked.resize(chunk.len(), false);
+                    ctx.tracer.occluded(&rays, &mut blocked);
+                    for (&(at, j), &b) in chunk.iter().zip(&blocked) {
+                        let (q, k, _) = shaded[at as usize];
+                        matrix.rays[k as usize] += 1;
+                        let e = matrix.at(k as usize, j as usize);
+                        let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
+                        let seen = if b { 0.0 } else { 1.0 };
+                        if seen != v {
+                            disagree[group_of[at as usize] as usize] = true;
+                            let gp = &m.points[q as usize];
+                            let receiver =
+                                ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize]);
+                            let u = receiver
+                                .unshadowed(&matrix.columns[j as usize], ctx.shading.d_min2);
+                            let d = &mut differs[at as usize];
+                            d.0 += u.as_dvec3() * (seen - v);
+                            d.1 += luminance(u) as f64 * (seen - v).abs();
+                        }
                     }
                 }
             }
