@@ -241,11 +241,23 @@ fn the_quick_suite_runs_end_to_end_and_resumes() {
     }
     let md = std::fs::read_to_string(out.join("equal-quality.md")).unwrap();
     assert!(md.contains("| target relative MSE |"), "{md}");
-    assert!(
-        std::fs::read_to_string(out.join("stability.md"))
-            .unwrap()
-            .contains("| scene |")
-    );
+    let stability = std::fs::read_to_string(out.join("stability.md")).unwrap();
+    assert!(stability.contains("| scene |"), "{stability}");
+    // The main method against each baseline's default at its error and its worst pixels: a
+    // row per scene, a cell per baseline (brute force, the reference, is none of them).
+    let worst = stability
+        .split("## Equal error and worst pixels")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no worst-pixels table in {stability}"));
+    for s in &suite.scenes {
+        let row = worst
+            .lines()
+            .find(|l| l.starts_with(&format!("| {} |", s.name)))
+            .unwrap_or_else(|| panic!("no row for {} in {worst}", s.name));
+        assert!(row.contains(" s → "), "{row}");
+    }
+    assert!(!worst.contains("| brute |"), "{worst}");
+    assert!(html.contains("<h3>Equal error and worst pixels</h3>"));
 
     // Run again: every run is found in the CSV and every reference in the cache.
     let again = evaluate::run(&options(&suite_path, &out)).unwrap();

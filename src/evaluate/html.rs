@@ -7,7 +7,7 @@ use super::figure::Figure;
 use super::frontier::short;
 use super::runs::Run;
 use super::suite::Suite;
-use super::tables::{EqualQuality, Stability};
+use super::tables::{EqualQuality, Stability, WorstPixels};
 
 /// What the page shows of one scene.
 #[derive(Clone, Debug)]
@@ -171,25 +171,49 @@ fn runs_table(runs: &[Run]) -> String {
     s + "</table>\n"
 }
 
-fn stability(t: &Stability) -> String {
+/// A table of a row per scene and a column per method; `cell` gives each cell's attributes
+/// (` class=...`) and text.
+fn scene_table<C>(
+    methods: &[String],
+    rows: &[(String, Vec<C>)],
+    cell: impl Fn(&C) -> (String, String),
+) -> String {
     let mut s = String::from("<table><tr><th class=\"l\">scene</th>");
-    for m in &t.methods {
+    for m in methods {
         s += &format!("<th>{}</th>", escape(m));
     }
     s += "</tr>\n";
-    for (scene, cells) in &t.rows {
+    for (scene, cells) in rows {
         s += &format!("<tr><td class=\"l\">{}</td>", escape(scene));
         for c in cells {
-            let class = if c.fails() { " class=\"fail\"" } else { "" };
-            let title = match c {
-                super::tables::Verdict::RunFailed(why) => format!(" title=\"{}\"", escape(why)),
-                _ => String::new(),
-            };
-            s += &format!("<td{class}{title}>{}</td>", escape(&c.text(false)));
+            let (attributes, text) = cell(c);
+            s += &format!("<td{attributes}>{}</td>", escape(&text));
         }
         s += "</tr>\n";
     }
     s + "</table>\n"
+}
+
+fn stability(t: &Stability) -> String {
+    scene_table(&t.methods, &t.rows, |c| {
+        let class = if c.fails() { " class=\"fail\"" } else { "" };
+        let title = match c {
+            super::tables::Verdict::RunFailed(why) => format!(" title=\"{}\"", escape(why)),
+            _ => String::new(),
+        };
+        (format!("{class}{title}"), c.text(false))
+    })
+}
+
+fn worst_pixels(t: &WorstPixels) -> String {
+    let table = scene_table(&t.methods, &t.rows, |c| {
+        let class = match c {
+            super::tables::Match::Unmatched { .. } => " class=\"fail\"",
+            _ => "",
+        };
+        (class.to_string(), c.text())
+    });
+    format!("<p>{}</p>\n{table}", escape(&t.caption()))
 }
 
 /// The whole page.
@@ -198,6 +222,7 @@ pub fn page(
     evaluation: &Evaluation,
     scenes: &[SceneSection],
     stability_table: &Stability,
+    worst: &WorstPixels,
 ) -> String {
     let mut s = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
@@ -232,6 +257,8 @@ pub fn page(
           against brute force) at each method's default setting; a method fails a scene (red) \
           above 1 %. – : no default rung in the suite.</p>\n";
     s += &stability(stability_table);
+    s += "<h3>Equal error and worst pixels</h3>\n";
+    s += &worst_pixels(worst);
     for sc in scenes {
         s += &format!("<h2>{}</h2>\n", escape(&sc.name));
         for r in evaluation.references.iter().filter(|r| r.scene == sc.name) {

@@ -639,11 +639,23 @@ fn write_report(
     }
     write_text(&out.join("equal-quality.md"), &eq_md)?;
     let stability = tables::Stability::new(runs, &scene_names, &all_methods);
+    // The main method against each baseline's default (brute force is the reference).
+    let baselines: Vec<String> = all_methods
+        .iter()
+        .filter(|m| **m != main && m.as_str() != MethodKind::Brute.name())
+        .cloned()
+        .collect();
+    let worst = tables::WorstPixels::new(runs, &scene_names, &main, &baselines);
     write_text(
         &out.join("stability.md"),
-        &format!("# Stability: {}\n\n{}", suite.name, stability.markdown()),
+        &format!(
+            "# Stability: {}\n\n{}\n## Equal error and worst pixels\n\n{}",
+            suite.name,
+            stability.markdown(),
+            worst.markdown()
+        ),
     )?;
-    let page = html::page(suite, evaluation, &html_scenes, &stability);
+    let page = html::page(suite, evaluation, &html_scenes, &stability, &worst);
     write_text(&out.join("index.html"), &page)
 }
 

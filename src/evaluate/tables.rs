@@ -116,6 +116,29 @@ impl EqualQuality {
     }
 }
 
+/// A Markdown table of a row per scene and a column per method, `cell` giving each cell's text.
+fn scene_table<C>(
+    methods: &[String],
+    rows: &[(String, Vec<C>)],
+    cell: impl Fn(&C) -> String,
+) -> String {
+    let mut s = String::from("| scene |");
+    for m in methods {
+        s += &format!(" {m} |");
+    }
+    s += "\n|---|";
+    s += &"---|".repeat(methods.len());
+    s += "\n";
+    for (scene, cells) in rows {
+        s += &format!("| {scene} |");
+        for c in cells {
+            s += &format!(" {} |", cell(c));
+        }
+        s += "\n";
+    }
+    s
+}
+
 /// One cell of the stability table.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Verdict {
@@ -188,27 +211,136 @@ impl Stability {
 
     /// As Markdown.
     pub fn markdown(&self) -> String {
-        let mut s = format!(
+        let s = format!(
             "Share of pixels off by more than {:.0} % (relative luminance, against brute force) \
              at each method's default setting; a method **FAIL**s a scene above {:.0} %. `–`: \
-             no default rung in the suite.\n\n| scene |",
+             no default rung in the suite.\n\n",
             100.0 * FAIL_ERROR,
             100.0 * FAIL_SHARE
         );
-        for m in &self.methods {
-            s += &format!(" {m} |");
+        s + &scene_table(&self.methods, &self.rows, |c| c.text(true))
+    }
+}
+
+/// One cell of the worst-pixels table ([`WorstPixels`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Match {
+    /// The method has no default rung that ran on the scene with errors against brute force.
+    NoDefault,
+    /// No rung of the main method has both no more relative MSE and no larger share of pixels
+    /// off by more than 20 % than the default's.
+    Unmatched {
+        /// The default's seconds.
+        baseline: f64,
+    },
+    /// The main method's cheapest such rung.
+    Matched {
+        /// The default's seconds.
+        baseline: f64,
+        /// The rung's seconds.
+        main: f64,
+        /// The rung's share of pixels off by more than 20 %.
+        share: f64,
+    },
+}
+
+impl Match {
+    /// The cell's text.
+    pub fn text(&self) -> String {
+        match *self {
+            Match::NoDefault => "–".into(),
+            Match::Unmatched { baseline } => format!("{baseline:.3} s → none"),
+            Match::Matched {
+                baseline,
+                main,
+                share,
+            } => format!(
+                "{baseline:.3} s → {main:.3} s ({:.2} %): {:.2}×",
+                100.0 * share,
+                baseline / main
+            ),
         }
-        s += "\n|---|";
-        s += &"---|".repeat(self.methods.len());
-        s += "\n";
-        for (scene, cells) in &self.rows {
-            s += &format!("| {scene} |");
-            for c in cells {
-                s += &format!(" {} |", c.text(true));
-            }
-            s += "\n";
+    }
+}
+
+/// Per scene, the main method against each other method's default: its cheapest rung with no
+/// more relative MSE and no larger share of pixels off by more than 20 % than the default,
+/// both against brute force. Measured rungs, not interpolated: equal error in time and in the
+/// worst pixels (the equal-quality tables compare the error alone).
+#[derive(Clone, Debug)]
+pub struct WorstPixels {
+    /// The main method.
+    pub main: String,
+    /// The other methods (columns).
+    pub methods: Vec<String>,
+    /// Scene name and one cell per method.
+    pub rows: Vec<(String, Vec<Match>)>,
+}
+
+impl WorstPixels {
+    /// The table of `runs` over `scenes`: `main` against each of `methods`.
+    pub fn new(runs: &[Run], scenes: &[String], main: &str, methods: &[String]) -> Self {
+        let measured = |r: &Run| Some((r.relmse_brute?, r.off20_brute?));
+        let rows = scenes
+            .iter()
+            .map(|s| {
+                let mains: Vec<(&Run, f64, f64)> = runs
+                    .iter()
+                    .filter(|r| &r.scene == s && r.method == main && r.ok())
+                    .filter_map(|r| measured(r).map(|(e, o)| (r, e, o)))
+                    .collect();
+                let cells = methods
+                    .iter()
+                    .map(|m| {
+                        let default = runs
+                            .iter()
+                            .find(|r| &r.scene == s && &r.method == m && r.default_rung && r.ok());
+                        let Some((d, (error, share))) =
+                            default.and_then(|d| measured(d).map(|x| (d, x)))
+                        else {
+                            return Match::NoDefault;
+                        };
+                        let baseline = d.cost_seconds("brute");
+                        mains
+                            .iter()
+                            .filter(|&&(_, e, o)| e <= error && o <= share)
+                            .map(|&(r, _, o)| (r.cost_seconds("brute"), o))
+                            .min_by(|a, b| a.0.total_cmp(&b.0))
+                            .map_or(Match::Unmatched { baseline }, |(main, share)| {
+                                Match::Matched {
+                                    baseline,
+                                    main,
+                                    share,
+                                }
+                            })
+                    })
+                    .collect();
+                (s.clone(), cells)
+            })
+            .collect();
+        WorstPixels {
+            main: main.into(),
+            methods: methods.to_vec(),
+            rows,
         }
-        s
+    }
+
+    /// The explanation above the table.
+    pub fn caption(&self) -> String {
+        format!(
+            "For each method's default setting, {main}'s cheapest rung with no more relative \
+             MSE and no larger share of pixels off by more than {:.0} % (both against brute \
+             force): the default's seconds → {main}'s (its share of such pixels) and {main}'s \
+             speedup; measured rungs, not interpolated. `none`: no rung of {main}'s matches \
+             both; `–`: no default rung.",
+            100.0 * FAIL_ERROR,
+            main = self.main
+        )
+    }
+
+    /// As Markdown.
+    pub fn markdown(&self) -> String {
+        format!("{}\n\n", self.caption()) + &scene_table(&self.methods, &self.rows, Match::text)
     }
 }
 
@@ -257,5 +389,62 @@ mod tests {
         let failing = vec![run("main", 1.0, 0.05, true)];
         let s = Stability::new(&failing, &["s".into()], &["main".into()]);
         assert!(s.markdown().contains("**FAIL** 5.00 %"));
+    }
+
+    #[test]
+    fn the_main_method_must_match_error_and_worst_pixels_both() {
+        let run = |method: &str, seconds: f64, error: f64, share: f64, default_rung: bool| Run {
+            scene: "s".into(),
+            method: method.into(),
+            status: "ok".into(),
+            seconds,
+            relmse_brute: Some(error),
+            off20_brute: Some(share),
+            default_rung,
+            ..Run::default()
+        };
+        let runs = vec![
+            // The cheapest rung has the error but too many bad pixels; the next has both.
+            run("main", 1.0, 1e-4, 0.05, false),
+            run("main", 2.0, 1e-4, 0.001, false),
+            run("main", 3.0, 1e-5, 0.0, true),
+            run("other", 4.0, 1e-3, 0.002, true),
+            run("other", 1.0, 1e-2, 0.0, false),
+            // No bad pixel and less error than any rung of main's.
+            run("exact", 9.0, 1e-6, 0.0, true),
+            // No default rung.
+            run("path", 1.0, 1e-1, 0.5, false),
+        ];
+        let methods: Vec<String> = ["other", "exact", "path"].map(String::from).to_vec();
+        let t = WorstPixels::new(&runs, &["s".into()], "main", &methods);
+        assert_eq!(
+            t.rows[0].1,
+            vec![
+                Match::Matched {
+                    baseline: 4.0,
+                    main: 2.0,
+                    share: 0.001
+                },
+                Match::Unmatched { baseline: 9.0 },
+                Match::NoDefault,
+            ]
+        );
+        let md = t.markdown();
+        assert!(
+            md.contains("| s | 4.000 s → 2.000 s (0.10 %): 2.00× | 9.000 s → none | – |"),
+            "{md}"
+        );
+        // A failed run of the main method does not count.
+        let mut failed = runs.clone();
+        failed[1].status = "failed: out of memory".into();
+        let t = WorstPixels::new(&failed, &["s".into()], "main", &methods);
+        assert_eq!(
+            t.rows[0].1[0],
+            Match::Matched {
+                baseline: 4.0,
+                main: 3.0,
+                share: 0.0
+            }
+        );
     }
 }
