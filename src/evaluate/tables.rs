@@ -332,7 +332,7 @@ impl WorstPixels {
              MSE and no larger share of pixels off by more than {:.0} % (both against brute \
              force): the default's seconds → {main}'s (its share of such pixels) and {main}'s \
              speedup; measured rungs, not interpolated. `none`: no rung of {main}'s matches \
-             both; `–`: no default rung.",
+             both; `–`: no default rung that ran.",
             100.0 * FAIL_ERROR,
             main = self.main
         )
