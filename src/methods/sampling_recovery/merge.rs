@@ -266,6 +266,7 @@ mod tests {
         ]);
         assert!(merge(&g).is_none());
     }
+
     #[test]
     fn spread_picks_far_apart_points_first() {
         let p = |x: f32, y: f32| Vec3::new(x, y, 0.0);

@@ -681,9 +681,9 @@ impl SamplingRecovery {
             // differs from the row's.
             let mut checks: Vec<(u32, u32)> = Vec::new();
             let mut later: Vec<u32> = Vec::new();
-            // Per merged row: its largest columns, and where its points start in `later`.
-            let mut groups: Vec<(Vec<u32>, usize)> = Vec::new();
-            let mut group_of: Vec<u32> = Vec::new();
+            // Per merged row: its row in the slice, its largest columns, and its points in
+            // `later`.
+            let mut groups: Vec<(usize, Vec<u32>, std::ops::Range<usize>)> = Vec::new();
             let mut positions = Vec::new();
             let mut receivers = Vec::new();
             let mut values = Vec::new();
@@ -730,7 +730,6 @@ impl SamplingRecovery {
                         }
                     };
                     shaded.push((q, k as u32, v));
-                    group_of.push(groups.len() as u32);
                 }
                 positions.clear();
                 positions.extend(
@@ -747,25 +746,24 @@ impl SamplingRecovery {
                         later.push(at);
                     }
                 }
-                groups.push((top, waiting));
+                groups.push((k, top, waiting..later.len()));
             }
-            groups.push((Vec::new(), later.len()));
             lap(&mut times, 6);
             // Each point's visibility of its row's largest columns: where it differs from
             // the row's, the point is shaded with its own; a point whose differences carry
             // more than [`APART_SHARE`] of its row's radiance is rendered as a row of its own.
             let mut differs = vec![(DVec3::ZERO, 0.0f64); shaded.len()];
-            // Per merged row, whether a check has seen a column otherwise than the row.
-            let mut disagree = vec![false; groups.len()];
+            // Per row of the slice, whether a check has seen a column otherwise than the row.
+            let mut disagree = vec![false; matrix.m];
             let mut blocked = Vec::new();
             let mut rays = Vec::new();
             for pass in 0..2 {
                 if pass == 1 {
                     checks.clear();
-                    for (g, w) in groups.windows(2).enumerate() {
-                        if disagree[g] {
-                            for &at in &later[w[0].1..w[1].1] {
-                                checks.extend(w[0].0.iter().map(|&j| (at, j)));
+                    for (k, top, waiting) in &groups {
+                        if disagree[*k] {
+                            for &at in &later[waiting.clone()] {
+                                checks.extend(top.iter().map(|&j| (at, j)));
                             }
                         }
                     }
@@ -789,7 +787,7 @@ impl SamplingRecovery {
                         let v = shade::visibility(&matrix, &filled.guesses, recovered, e);
                         let seen = if b { 0.0 } else { 1.0 };
                         if seen != v {
-                            disagree[group_of[at as usize] as usize] = true;
+                            disagree[k as usize] = true;
                             let gp = &m.points[q as usize];
                             let receiver =
                                 ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize]);
