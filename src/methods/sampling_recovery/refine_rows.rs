@@ -6,9 +6,10 @@
 //! (thicket 3.2 against 0.40 at `--sample-rate 1`). Each row therefore refines its own cut,
 //! Lightcuts-style, with the same evaluation of a node ([`CutPoint`]) and the same loop
 //! ([`BoundedCut`]): the row's cut starts as the slice's nodes, each with the matrix's estimate
-//! V̂_ij · U_ij (its traced or recovered visibility: no new ray) and its error bound as key, and
-//! the node with the largest bound is split while that bound exceeds ε_row × the row's total,
-//! up to `row_max_splits` splits. The children are evaluated with a shadow ray each, except
+//! V̂_ij · U_ij (its traced or recovered visibility: no new ray) and its error bound plus ε_row ×
+//! that estimate as key ([`row_key`]: the bound held to ε_row × the rest of the row, not to a
+//! total that the node's own estimate inflates), and the node with the largest key is split
+//! while that key exceeds ε_row × the row's total, up to `row_max_splits` splits. The children are evaluated with a shadow ray each, except
 //! the child sharing its parent's representative where the parent's visibility was traced (a
 //! predicted one is not reused: it is traced). The row's radiance is the refined cut's sum.
 //!
@@ -23,9 +24,9 @@
 //! by their own U alone, the columns that the cut split for the probe rows left worst pixels of
 //! 0.29 and 0.54 on the many small lights (128², 10k VPLs, α 0.01, ε_row 0.02 and 0.03) where the
 //! family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone 0.13 and 0.15. Then a row whose
-//! largest loose bound is within ε_row of its total (the shading's sum, corrected for those rays)
-//! is left as it is. Otherwise the nodes whose loose bound is above ε_row × the total get their own
-//! bound at the row, and a row none of whose own bounds is above it is left too. The own bound
+//! largest loose bound is within its bar, ε_row × its total (the shading's sum, corrected for
+//! those rays) over 1 + ε_row, is left as it is: no key of it could be above ε_row × the total.
+//! Otherwise the nodes whose loose bound is above the bar get their own bound at the row, and a row none of whose own bounds is above it is left too. The own bound
 //! is found in stages ([`bound_against`](crate::light_tree::bounds::Receiver::bound_against)):
 //! the BRDF's peak over the distance, then that times the angle at the row, then the rest; where a
 //! stage is not above the bar it stands for the exact bound. The blocks' bounds are staged alike
@@ -89,8 +90,9 @@ fn cluster_of(points: &[GatherPoint], materials: &[Material]) -> GatherCluster {
 /// of the node's entries at each of the block's rows (0 for a leaf), row-major by block.
 ///
 /// A node is first bounded over a super-block of [`SUPER`] blocks. Where that bound is within
-/// the smallest of its rows' `bars` (ε_row × the row's total), no row of it could split the
-/// node on that bound, and it stands for the node's bound in all of them; only the others are
+/// the smallest of its rows' `bars` (ε_row × the row's total over 1 + ε_row, see [`row_key`]),
+/// no row of it could split the node on that bound, and it stands for the node's bound in all
+/// of them; only the others are
 /// bounded block by block. So a key above a row's bar is its block's own bound, as with the
 /// blocks alone, at a fraction of the cost: on the dragons at 256², 10k VPLs, α 0.004,
 /// ε_row 0.16, these bounds took 0.077 thread-seconds where the blocks alone took 0.263, and
@@ -275,6 +277,25 @@ fn verify(
     entries.len() as u64
 }
 
+/// A node's key in a row's cut: its error bound plus ε_row × its own estimate (a leaf's bound,
+/// 0, stays 0: it cannot be split). The cut stops when every key is within ε_row × the row's
+/// total, so a node's bound is held to ε_row × the rest of the row, the total less the node's
+/// own estimate, not to ε_row × a total it inflates itself: against the bound alone, a node
+/// whose representative is visible where most of its VPLs are not could stay with an estimate
+/// up to ε_row / (1 − ε_row) of the rest of its row (43 % at ε_row 0.3). The estimate is at
+/// most the bound (the representative's contribution, which the bound bounds), so the key is
+/// at most (1 + ε_row) × the bound. On the thin wall at 8 spp, 10k VPLs, α 0.01, ε_row 0.3 (the
+/// dark side, lit through the doorway, had 7.6 % of its pixels 25 % off, nearly all too
+/// bright), 3.9 % were with 3.7 % more shadow rays; ε_row 0.2 against the bound alone left 3.1 %
+/// with 40 % more.
+fn row_key(bound: f32, estimate: Vec3, epsilon: f32) -> f32 {
+    if bound > 0.0 {
+        bound + epsilon * luminance(estimate)
+    } else {
+        bound
+    }
+}
+
 /// The largest of `keys` not above `bar` (−∞ if none; NaN keys are skipped, as
 /// [`f32::max`] skips them). In [`LANES`] independent maxima: a single running maximum over
 /// a row's few hundred keys is a chain of dependent steps, 4 % of a one-thread profile of the
@@ -344,7 +365,14 @@ pub fn refine_rows(
     };
     let n = matrix.n;
     out.verify_rays = verify(matrix, guesses, recovery, families, epsilon, radiance);
-    let bars: Vec<f32> = radiance.iter().map(|&r| epsilon * luminance(r)).collect();
+    // A node's key is at most (1 + ε_row) × its bound ([`row_key`]): a bound within the bar
+    // divided by that cannot give a key above ε_row × the total, and a held node's key is
+    // bounded by its bound times it.
+    let grow = 1.0 + epsilon;
+    let bars: Vec<f32> = radiance
+        .iter()
+        .map(|&r| epsilon * luminance(r) / grow)
+        .collect();
     let loose = block_bounds(
         &matrix.points,
         &ctx.scene.materials,
@@ -353,7 +381,7 @@ pub fn refine_rows(
         ctx.shading.d_min2,
         &bars,
     );
-    // A row none of whose loose bounds is above ε_row × its total is left as it is: most rows
+    // A row none of whose loose bounds is above its bar is left as it is: most rows
     // need no split, and no heap.
     let loose_max: Vec<f32> = loose
         .keys
@@ -377,7 +405,8 @@ pub fn refine_rows(
         if largest <= bar || largest <= 0.0 {
             continue;
         }
-        // Whether a key is above ε_row × the row's total (a NaN key is not).
+        // Whether a bound is above the bar, so that its key could be above ε_row × the row's
+        // total (a NaN bound is not).
         let above = |key: f32| key > bar;
         let point = CutPoint::new(ctx, tree, &matrix.points[i]);
         // The nodes whose loose bound is above it get their exact bound now (or a stage of it,
@@ -417,14 +446,14 @@ pub fn refine_rows(
                 pushed += 1;
                 pushed_sum += item.value.as_dvec3();
                 cut.push(Ranked {
-                    key,
+                    key: row_key(key, item.value, epsilon),
                     id: nodes[j],
                     item,
                 });
             }
         }
         let held_max = largest_not_above(&keys, bar);
-        cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max);
+        cut.hold_deferred(n - pushed, total.as_dvec3() - pushed_sum, held_max * grow);
         let mut rays = 0u32;
         let mut splits = 0usize;
         let m: &Reduced = matrix;
@@ -436,7 +465,7 @@ pub fn refine_rows(
                 let j = column_of(top.id)?;
                 (!std::mem::replace(&mut exact[j], true)).then(|| {
                     let block = loose.tight(i / BLOCK, j, tree.node(top.id));
-                    point.bound(top.id).min(block)
+                    row_key(point.bound(top.id).min(block), top.item.value, epsilon)
                 })
             },
             |top| {
@@ -446,22 +475,26 @@ pub fn refine_rows(
                 // with U = 0 counts as traced: its representative gives nothing here).
                 let traced =
                     column_of(top.id).is_none_or(|j| m.state[m.at(i, j)] != Entry::Unknown);
-                point.split(top, traced, &mut rays)
+                point.split(top, traced, &mut rays).map(|c| Ranked {
+                    key: row_key(c.key, c.item.value, epsilon),
+                    ..c
+                })
             },
             |threshold, out| {
-                // The held nodes (keys not above the bar) above the threshold join, their keys
-                // then marked as made (−∞); the others stay held.
+                // The held nodes (bounds not above the bar) whose key could be above the
+                // threshold join, their bounds then marked as made (−∞); the others stay held.
                 for (j, key) in keys.iter_mut().enumerate() {
-                    if !above(*key) && *key > threshold {
+                    if !above(*key) && *key * grow > threshold {
+                        let item = estimate(m, i, j);
                         out.push(Ranked {
-                            key: *key,
+                            key: row_key(*key, item.value, epsilon),
                             id: nodes[j],
-                            item: estimate(m, i, j),
+                            item,
                         });
                         *key = f32::NEG_INFINITY;
                     }
                 }
-                largest_not_above(&keys[..], bar)
+                largest_not_above(&keys[..], bar) * grow
             },
         );
         if splits == 0 {
@@ -494,6 +527,48 @@ mod tests {
     use crate::shading::unshadowed;
     use crate::vpl::Vpl;
     use crate::warp::sample_sphere;
+
+    /// A row's cut keyed by [`row_key`] splits a node whose bound is above ε_row × the rest of
+    /// the row, even where the node's own estimate lifts the total enough to cover its bound,
+    /// and keeps one whose bound is within it; a leaf's key stays 0.
+    #[test]
+    fn a_node_is_held_to_the_rest_of_its_row() {
+        let epsilon = 0.3;
+        assert_eq!(row_key(0.0, Vec3::splat(5.0), epsilon), 0.0);
+        let estimate = |v: f32| Estimate {
+            value: Vec3::splat(v),
+            visible: true,
+        };
+        // The rest of the row: a leaf of luminance 1. The node: estimate 0.4, so the total is
+        // 1.4, and ε_row × the total 0.42; ε_row × the rest is 0.3.
+        let splits = |bound: f32| {
+            let mut cut = BoundedCut::new(epsilon);
+            cut.push(Ranked {
+                key: row_key(0.0, Vec3::ONE, epsilon),
+                id: 0u32,
+                item: estimate(1.0),
+            });
+            cut.push(Ranked {
+                key: row_key(bound, Vec3::splat(0.4), epsilon),
+                id: 1,
+                item: estimate(0.4),
+            });
+            let mut split = 0;
+            cut.refine(10, |top| {
+                split += 1;
+                assert_eq!(top.id, 1, "only the node is split");
+                [2, 3].map(|id| Ranked {
+                    key: 0.0,
+                    id,
+                    item: estimate(0.1),
+                })
+            });
+            split
+        };
+        // Within ε_row × the total (0.40 ≤ 0.42), but not within ε_row × the rest.
+        assert_eq!(splits(0.40), 1);
+        assert_eq!(splits(0.29), 0);
+    }
 
     /// [`largest_not_above`] is the running maximum over the keys not above the bar, for
     /// every length (whole lanes and a remainder), with NaN keys and keys above the bar left
