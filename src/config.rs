@@ -240,8 +240,9 @@ pub struct RecoveryParams {
     pub row_error_threshold: f64,
     /// ε_row of the per-row refinement of the slice cut (step 9, a [choice]): after shading, each
     /// row splits its cut nodes whose error bound exceeds ε_row × the rest of its radiance (less
-    /// the node's own estimate), Lightcuts-style, a shadow ray per new node, and traces its guessed entries where the guessed U of the
-    /// slice-cut node they come from exceeds ε_row × its radiance. The slice cut itself already
+    /// the node's own estimate), Lightcuts-style, a shadow ray per new node, and traces its
+    /// guessed entries where the guessed U of the slice-cut node they come from exceeds ε_row ×
+    /// its radiance. The slice cut itself already
     /// holds every split that one of its probe rows would make at this ε_row.
     /// 0.005: the largest value measured that keeps every stress scene's worst pixel within 2×
     /// Lightcuts' (0.0075 leaves 0.18 on the glossy floor against Lightcuts' 0.06).

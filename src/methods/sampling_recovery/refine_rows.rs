@@ -6,12 +6,13 @@
 //! (thicket 3.2 against 0.40 at `--sample-rate 1`). Each row therefore refines its own cut,
 //! Lightcuts-style, with the same evaluation of a node ([`CutPoint`]) and the same loop
 //! ([`BoundedCut`]): the row's cut starts as the slice's nodes, each with the matrix's estimate
-//! V̂_ij · U_ij (its traced or recovered visibility: no new ray) and its error bound plus ε_row ×
-//! that estimate as key ([`row_key`]: the bound held to ε_row × the rest of the row, not to a
-//! total that the node's own estimate inflates), and the node with the largest key is split
-//! while that key exceeds ε_row × the row's total, up to `row_max_splits` splits. The children are evaluated with a shadow ray each, except
-//! the child sharing its parent's representative where the parent's visibility was traced (a
-//! predicted one is not reused: it is traced). The row's radiance is the refined cut's sum.
+//! V̂_ij · U_ij (its traced or recovered visibility: no new ray) and its error bound plus
+//! ε_row × that estimate as key ([`row_key`]: the bound held to ε_row × the rest of the row,
+//! not to a total that the node's own estimate inflates), and the node with the largest key is
+//! split while that key exceeds ε_row × the row's total, up to `row_max_splits` splits. The
+//! children are evaluated with a shadow ray each, except the child sharing its parent's
+//! representative where the parent's visibility was traced (a predicted one is not reused: it
+//! is traced). The row's radiance is the refined cut's sum.
 //!
 //! A row's bounds start loose: per block of [`BLOCK`] consecutive rows of the slice, each node's
 //! bound over the block's box of points, cone of normals, BRDF parts and cone of mirror directions
@@ -26,10 +27,11 @@
 //! family's sum gives 0.11 and 0.16, and the cut of Eq. 2 alone 0.13 and 0.15. Then a row whose
 //! largest loose bound is within its bar, ε_row × its total (the shading's sum, corrected for
 //! those rays) over 1 + ε_row, is left as it is: no key of it could be above ε_row × the total.
-//! Otherwise the nodes whose loose bound is above the bar get their own bound at the row, and a row none of whose own bounds is above it is left too. The own bound
-//! is found in stages ([`bound_against`](crate::light_tree::bounds::Receiver::bound_against)):
-//! the BRDF's peak over the distance, then that times the angle at the row, then the rest; where a
-//! stage is not above the bar it stands for the exact bound. The blocks' bounds are staged alike
+//! Otherwise the nodes whose loose bound is above the bar get their own bound at the row, and a
+//! row none of whose own bounds is above it is left too. The own bound is found in stages
+//! ([`bound_against`](crate::light_tree::bounds::Receiver::bound_against)): the BRDF's peak
+//! over the distance, then that times the angle at the row, then the rest; where a stage is not
+//! above the bar it stands for the exact bound. The blocks' bounds are staged alike
 //! against their rows' least bar. At 100k VPLs, α 0.02, ε_row 0.03 on the many small lights, of
 //! the 1.64 M own bounds begun at the rows 1.21 M stopped at a stage (0.85 M with the peak alone),
 //! and of the 0.66 M blocks' bounds 0.32 M. The others start their cut from these keys: the nodes
@@ -92,11 +94,10 @@ fn cluster_of(points: &[GatherPoint], materials: &[Material]) -> GatherCluster {
 /// A node is first bounded over a super-block of [`SUPER`] blocks. Where that bound is within
 /// the smallest of its rows' `bars` (ε_row × the row's total over 1 + ε_row, see [`row_key`]),
 /// no row of it could split the node on that bound, and it stands for the node's bound in all
-/// of them; only the others are
-/// bounded block by block. So a key above a row's bar is its block's own bound, as with the
-/// blocks alone, at a fraction of the cost: on the dragons at 256², 10k VPLs, α 0.004,
-/// ε_row 0.16, these bounds took 0.077 thread-seconds where the blocks alone took 0.263, and
-/// the exact bounds evaluated at the rows stayed 1 281 264.
+/// of them; only the others are bounded block by block. So a key above a row's bar is its
+/// block's own bound, as with the blocks alone, at a fraction of the cost: on the dragons at
+/// 256², 10k VPLs, α 0.004, ε_row 0.16, these bounds took 0.077 thread-seconds where the
+/// blocks alone took 0.263, and the exact bounds evaluated at the rows stayed 1 281 264.
 ///
 /// A block's own bound is staged in turn ([`GatherCluster::bound_against`]): where the
 /// peaks over the distance, or that times the angle at the rows, is within the smallest bar of
