@@ -242,8 +242,8 @@ pub struct RecoveryParams {
     /// row splits its cut nodes whose error bound exceeds ε_row × the rest of its radiance (less
     /// the node's own estimate), Lightcuts-style, a shadow ray per new node, and traces its
     /// guessed entries where the guessed U of the slice-cut node they come from exceeds ε_row ×
-    /// its radiance. The slice cut itself already
-    /// holds every split that one of its probe rows would make at this ε_row.
+    /// its radiance. The slice cut itself already holds every split that one of its probe rows
+    /// would make at this ε_row.
     /// 0.005: the largest value measured that keeps every stress scene's worst pixel within 2×
     /// Lightcuts' (0.0075 leaves 0.18 on the glossy floor against Lightcuts' 0.06).
     #[arg(long, default_value_t = 0.005, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
