@@ -23,15 +23,13 @@ pub fn visibility(
     recovery: Option<&Separated>,
     k: usize,
 ) -> f64 {
-    match matrix.state[k] {
-        Entry::Zero | Entry::Blocked => 0.0,
-        Entry::Visible => 1.0,
-        Entry::Unknown => match recovery {
-            Some(s) => recovered(s, matrix, k) / matrix.u[k] as f64,
-            None if guesses.visible(k) => 1.0,
-            None => 0.0,
-        },
+    let e = matrix.state[k];
+    if let (Entry::Unknown, Some(s)) = (e, recovery) {
+        return recovered(s, matrix, k) / matrix.u[k] as f64;
     }
+    // A select rather than a jump on the state: the states along a row are mixed.
+    let lit = (e == Entry::Visible) | ((e == Entry::Unknown) & guesses.visible(k));
+    if lit { 1.0 } else { 0.0 }
 }
 
 /// The radiance of every row of `matrix`, from the recovered matrix where `recovery` is given,
@@ -116,9 +114,7 @@ pub fn members(
     let mut own = DVec3::ZERO;
     for j in 0..matrix.n {
         let k = matrix.at(i, j);
-        if matrix.state[k] == Entry::Zero {
-            continue;
-        }
+        // 0 where U = 0, too.
         let v = visibility(matrix, guesses, recovery, k);
         if v == 0.0 {
             continue;
@@ -147,7 +143,7 @@ pub fn members(
     let hidden: Vec<u32> = (0..matrix.n as u32)
         .filter(|&j| near[j as usize] && matrix.state[matrix.at(i, j as usize)] == Entry::Zero)
         .collect();
-    let (top, rest) = lit.split_at(probes);
+    let top = &lit[..probes];
     let top_row: f64 = top.iter().map(|&(c, _, _)| c as f64).sum();
     // The lit columns near the planes, and the row's sum of V̂ · U over them.
     let grazing: Vec<(f32, u32, f64)> = lit
@@ -181,7 +177,8 @@ pub fn members(
             continue;
         }
         let mut sum = DVec3::ZERO;
-        for &(c, j, v) in top.iter().chain(rest) {
+        // `top` then `rest`.
+        for &(c, j, v) in &lit {
             let u = if c < small && !near[j as usize] {
                 matrix.u_rgb[matrix.at(i, j as usize)]
             } else {
