@@ -262,6 +262,16 @@ pub struct RecoveryParams {
     /// its own row: an ablation switch, recorded with the parameters in the stats JSON.
     #[arg(long = "no-sample-merging", action = clap::ArgAction::SetFalse)]
     pub sample_merging: bool,
+    /// With merged rows, a row's points trace shadow rays only to those of the row's 8
+    /// largest columns whose visibility differs between the row and one of its this many
+    /// nearest rows in the slice (about the ring of pixels around it); where the
+    /// neighbourhood sees a column alike, the pixel's points are taken to see it alike too.
+    /// 0 checks every largest column: an ablation switch, recorded with the parameters in the
+    /// stats JSON. At 8 spp, 128², 10k VPLs, α 0.02, ε_row 0.3, 8 against 0: 48 % fewer shadow
+    /// rays on the Cornell box for a relative MSE 1.0 % higher (the measurements:
+    /// `methods/sampling_recovery/mod.rs`).
+    #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(0.0, 24.0)))]
+    pub check_neighbours: usize,
     /// Most adaptive sampling rounds (at least 1: the rounds are the method's validation, which
     /// the slice's flag and repair are measured from).
     #[arg(long, default_value_t = 4, value_parser = within::<usize>(Range::closed(1.0, 1024.0)))]

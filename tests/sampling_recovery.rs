@@ -481,3 +481,42 @@ fn merged_rows_see_a_lamp_whose_plane_crosses_the_pixel() {
     assert!(e.worst_relative_error < 0.25, "{}", e.worst_relative_error);
     assert_eq!(e.far_off, 0.0);
 }
+
+/// A merged row's points check only those of the row's largest columns whose visibility
+/// changes among its nearest rows (`--check-neighbours`): on the slats, whose thin shadows
+/// cross pixels, fewer shadow rays for about the error of checking every largest column, and
+/// far less error than checking none. Measured at 64², 2k VPLs, 8 spp, α 0.02, ρ₀ 2 %, ε_row
+/// 0.3 (`compare` against brute force): 590k shadow rays and relative MSE 1.65e-3 checking
+/// every column, 520k and 1.70e-3 with 8 neighbours (worst pixel 0.40 both), 218k and 4.58e-3
+/// (worst pixel 0.62) checking none.
+#[test]
+fn merged_rows_check_only_columns_whose_visibility_changes_around_the_pixel() {
+    let s = scene("stress/slats.toml", 64, 2_000);
+    let tracer = common::tracer(manylights::accel::Backend::default_available(), &s);
+    let at_8spp = |method: MethodKind, neighbours: usize| {
+        render_spp(&s, tracer.as_ref(), method, 8, true, |p| {
+            p.alpha = 0.02;
+            p.sample_rate = 0.02;
+            p.row_epsilon = 0.3;
+            p.check_neighbours = neighbours;
+        })
+    };
+    let brute = at_8spp(MethodKind::Brute, 0);
+    let every = at_8spp(MethodKind::SamplingRecovery, 0);
+    let around = at_8spp(MethodKind::SamplingRecovery, 8);
+    let error = |r: &Rendered| ImageError::between(&r.image, &brute.image, 0.04);
+    let rays = |r: &Rendered| r.stats.shadow_rays_per_pixel.mean;
+    let (e_every, e_around) = (error(&every), error(&around));
+    eprintln!(
+        "slats 64², 8 spp: every largest column {:.0} rays/pixel, relative MSE {:.3e}, worst {:.3}; 8 neighbours {:.0}, {:.3e}, {:.3}",
+        rays(&every),
+        e_every.relative_mse,
+        e_every.worst_relative_error,
+        rays(&around),
+        e_around.relative_mse,
+        e_around.worst_relative_error
+    );
+    assert!(rays(&around) < 0.95 * rays(&every));
+    assert!(e_around.relative_mse <= 1.1 * e_every.relative_mse);
+    assert!(e_around.worst_relative_error <= 1.1 * e_every.worst_relative_error);
+}

@@ -31,8 +31,9 @@
 //! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
 //! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
 //! changing inside a pixel (the dragons' scales, the lamps' edges): so each point also traces
-//! its rays to the row's 8 largest columns and is shaded with its own visibility of them
-//! (three points spread over the row first, the others only where one of those sees a column
+//! its rays to the row's 8 largest columns (those whose visibility changes among the
+//! neighbouring rows, `--check-neighbours`) and is shaded with its own visibility
+//! of them (three points spread over the row first, the others only where one of those sees a column
 //! otherwise than the row: [`spread`], `CHECKED_FIRST` in `mod.rs`); one
 //! whose differences there carry more than 1 % of the row's radiance, whose own U of those
 //! columns is more than 50 % off the row's (a glossy lobe), or that sees VPLs the row is just

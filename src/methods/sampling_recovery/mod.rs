@@ -23,27 +23,27 @@
 //! splits per row.
 //!
 //! Deviations from the paper (each file lists its own):
-//! - [choice] with several gather points per pixel, a pixel's points on one surface are one
-//!   row ([`merge`]), as Multidimensional Lightcuts shades them by one representative: on the
-//!   Cornell box at 128², 8 spp, 10k VPLs, the defaults took 1.02 s for a relative MSE of
-//!   4.0e-7 against 5.93 s for 8.6e-8 with a row per point (1169 entries per pixel against
-//!   8139; 0.055 % of the pixels more than 20 % off against none), and the cheap settings'
-//!   frontier moved about 4× in time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in
-//!   0.83 s). `--no-sample-merging` is its ablation switch. A row's points share its
-//!   visibility, but a point whose largest columns' unshadowed values differ from the row's
-//!   is shaded with its own ([`shade::members`]); each point traces rays to the row's 8
-//!   largest columns and is shaded with its own visibility of those that it sees otherwise
-//!   than the row. A point is rendered again as a row of its own, in slices of such points,
-//!   where those differences carry more than [`APART_SHARE`] of the row's radiance, where its
-//!   own unshadowed values of the row's largest columns differ from the row's by more than
-//!   [`shade::APART_U`], or where it sees light the row cannot (columns whose VPL's plane
-//!   passes between the row and its points, [`shade::HIDDEN_SHARE`]); of the columns near
-//!   those planes every point takes its own U ([`shade::members`]). At 8 spp, 128², 10k VPLs,
-//!   defaults, the merged rows had 7.5× and 8.5× the error of Lightcuts at ε 2 % on the two
-//!   dragons and the many small lights (1.16e-5 and 2.83e-5 against 1.55e-6 and 3.32e-6), and
-//!   a worst pixel 2.88 off on the glossy floor; now 0.40× and 0.10× (6.22e-7, 3.40e-7) and
-//!   0.34, at more time where many points go apart (the thicket, 46,816 of the 107,113
-//!   points in rows of several: 51.5 s, 17.1 s with none apart);
+//! - [choice] with several gather points per pixel, a pixel's points on one surface are one row
+//!   ([`merge`]), as Multidimensional Lightcuts shades them by one representative: on the Cornell
+//!   box at 128², 8 spp, 10k VPLs, the defaults took 1.02 s for a relative MSE of 4.0e-7 against
+//!   5.93 s for 8.6e-8 with a row per point (1169 entries per pixel against 8139; 0.055 % of the
+//!   pixels more than 20 % off against none), and the cheap settings' frontier moved about 4× in
+//!   time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in 0.83 s). `--no-sample-merging` is
+//!   its ablation switch. A row's points share its visibility, but a point whose largest columns'
+//!   unshadowed values differ from the row's is shaded with its own ([`shade::members`]); each
+//!   point traces rays to those of the row's 8 largest columns whose visibility changes among the
+//!   neighbouring rows (`--check-neighbours`) and is shaded with its own visibility of those that
+//!   it sees otherwise than the row. A point is rendered again as a row of its own, in slices of
+//!   such points, where those differences carry more than [`APART_SHARE`] of the row's radiance,
+//!   where its own unshadowed values of the row's largest columns differ from the row's by more
+//!   than [`shade::APART_U`], or where it sees light the row cannot (columns whose VPL's plane
+//!   passes between the row and its points, [`shade::HIDDEN_SHARE`]); of the columns near those
+//!   planes every point takes its own U ([`shade::members`]). At 8 spp, 128², 10k VPLs, defaults,
+//!   the merged rows had 7.5× and 8.5× the error of Lightcuts at ε 2 % on the two dragons and the
+//!   many small lights (1.16e-5 and 2.83e-5 against 1.55e-6 and 3.32e-6), and a worst pixel 2.88
+//!   off on the glossy floor; now 0.40× and 0.10× (6.22e-7, 3.40e-7) and 0.34, at more time where
+//!   many points go apart (the thicket, 46,816 of the 107,113 points in rows of several: 51.5 s,
+//!   17.1 s with none apart);
 //! - the cut starts from 64 nodes, not the root, and F_k borrows from a node's representative
 //!   and those of its descendants two levels down: with the representative alone, a coarse
 //!   node whose representative does not light the probes is never split (the ceiling of the
@@ -717,7 +717,38 @@ impl SamplingRecovery {
                     ctx.shading.d_min2,
                     &mut values,
                 );
-                let top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
+                let mut top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
+                // `--check-neighbours` (`p.check_neighbours`, 8 by default): the points check only
+                // those of the largest columns whose visibility differs between the row and one of
+                // its this many nearest rows in the slice (about the ring of pixels around it:
+                // [`prediction::RowNeighbours`]); where a column is seen alike over the
+                // neighbourhood, a point inside the pixel is taken to see it alike too. A row with
+                // fewer neighbours checks them all. At 8 spp (128², 10k VPLs, α 0.02, ρ₀ 0.02,
+                // ε_row 0.3), one render each against checking every largest column: 48 % fewer
+                // shadow rays on the Cornell box (0.847 M → 0.437 M) for a relative MSE 1.0 %
+                // higher; 17–54 % fewer on six other scenes (the slats 1.76 M → 1.46 M, the two
+                // dragons 1.34 M → 0.94 M, the glossy floor 0.70 M → 0.33 M) for a relative MSE
+                // from 0.3 % lower (corner light) to 1.6 % higher (many small lights); 7 % fewer on
+                // the thicket, whose error moves with which points go apart (relative MSE 3 %
+                // lower, pixels more than 25 % off 5.3 % → 6.1 %). The worst pixel is unchanged but
+                // on the two dragons, 0.60 → 0.67 (pixels more than 25 % off 0.055 % → 0.079 %). 16
+                // neighbours saved about as many rays for a relative MSE 0.4–0.8 % higher than
+                // checking every column on the Cornell box, the slats and the dragons (8: 0.75–1.3
+                // %), and took 7 % longer on the Cornell box (interleaved, 7 rounds).
+                let nearest = neighbours.of(k);
+                let around = p.check_neighbours;
+                if around > 0 && nearest.len() >= around {
+                    let seen = |i: usize, j: u32| {
+                        let e = matrix.at(i, j as usize);
+                        shade::visibility(&matrix, &filled.guesses, recovered, e)
+                    };
+                    top.retain(|&j| {
+                        let v = seen(k, j);
+                        nearest[..around]
+                            .iter()
+                            .any(|&(r, _)| seen(r as usize, j) != v)
+                    });
+                }
                 let first = shaded.len();
                 for (&q, v) in others.iter().zip(&values) {
                     let v = match *v {

@@ -85,7 +85,7 @@ impl RowNeighbours {
     }
 
     /// Row i's neighbours, nearest first, with their weights.
-    fn of(&self, i: usize) -> &[(u32, f32)] {
+    pub(super) fn of(&self, i: usize) -> &[(u32, f32)] {
         &self.lists[i * self.per_row..(i + 1) * self.per_row]
     }
 
