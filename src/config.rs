@@ -264,13 +264,15 @@ pub struct RecoveryParams {
     pub sample_merging: bool,
     /// With merged rows, a row's points trace shadow rays only to those of the row's 8
     /// largest columns whose visibility differs between the row and one of its this many
-    /// nearest rows in the slice (about the ring of pixels around it); where the
+    /// nearest rows in the slice (about the ring of pixels around it, at 8); where the
     /// neighbourhood sees a column alike, the pixel's points are taken to see it alike too.
-    /// 0 checks every largest column: an ablation switch, recorded with the parameters in the
-    /// stats JSON. At 8 spp, 128², 10k VPLs, α 0.02, ε_row 0.3, 8 against 0: 48 % fewer shadow
-    /// rays on the Cornell box for a relative MSE 1.0 % higher (the measurements:
-    /// `methods/sampling_recovery/mod.rs`).
-    #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(0.0, 24.0)))]
+    /// 0, the default, checks every largest column. A speed knob for the cheap settings only:
+    /// at 8 spp, 128², 10k VPLs, 8 against 0 at α 0.02, ε_row 0.3 saves 48 % of the Cornell
+    /// box's shadow rays and 7 % of its time for a relative MSE 1.0 % higher, but at the
+    /// defaults 3–11 % of the rays for a relative MSE up to 9 % higher, 77 % on the many small
+    /// lights (the measurements: `methods/sampling_recovery/mod.rs`). Recorded with the
+    /// parameters in the stats JSON.
+    #[arg(long, default_value_t = 0, value_parser = within::<usize>(Range::closed(0.0, 24.0)))]
     pub check_neighbours: usize,
     /// Most adaptive sampling rounds (at least 1: the rounds are the method's validation, which
     /// the slice's flag and repair are measured from).

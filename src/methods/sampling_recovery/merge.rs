@@ -25,25 +25,24 @@
 //! columns differ from the row's is shaded with its own U and the row's V̂
 //! ([`shade::members`](super::shade::members)). On the seven scenes other than the Cornell box,
 //! at 8 spp (128², 10k VPLs, α 0.01, ε_row 0.3), the merged rows had had 1.8–5.8× the relative
-//! MSE of a row per point
-//! (corner light 9.65e-4 against 5.46e-4, many small lights 4.72e-5 against 1.03e-5, the two
-//! dragons 1.69e-5 against 2.90e-6): near a light, and on a curved surface whose triangles'
-//! normals differ by up to [`MERGE_COS`], U changes across a pixel. With the points' own U:
-//! 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What is left is visibility
-//! changing inside a pixel (the dragons' scales, the lamps' edges): so each point also traces
-//! its rays to the row's 8 largest columns (those whose visibility changes among the
-//! neighbouring rows, `--check-neighbours`) and is shaded with its own visibility
-//! of them (three points spread over the row first, the others only where one of those sees a column
-//! otherwise than the row: [`spread`], `CHECKED_FIRST` in `mod.rs`); one
+//! MSE of a row per point (corner light 9.65e-4 against 5.46e-4, many small lights 4.72e-5
+//! against 1.03e-5, the two dragons 1.69e-5 against 2.90e-6): near a light, and on a curved
+//! surface whose triangles' normals differ by up to [`MERGE_COS`], U changes across a pixel.
+//! With the points' own U: 5.02e-4, 3.42e-5 and 8.62e-6; the Cornell box's 4.40e-6 stays. What
+//! is left is visibility changing inside a pixel (the dragons' scales, the lamps' edges): so
+//! each point also traces its rays to the row's 8 largest columns (with `--check-neighbours`,
+//! those whose visibility changes among the neighbouring rows) and is shaded with its own
+//! visibility of them (three points spread over the row first, the others only where one of
+//! those sees a column otherwise than the row: [`spread`], `CHECKED_FIRST` in `mod.rs`); one
 //! whose differences there carry more than 1 % of the row's radiance, whose own U of those
 //! columns is more than 50 % off the row's (a glossy lobe), or that sees VPLs the row is just
-//! behind (and every point takes its own U of the columns whose VPL's plane passes through
-//! the pixel), is rendered again as a row of its own (`APART_SHARE` in `mod.rs`,
-//! `shade::APART_U`, `shade::HIDDEN_SHARE`). At 8 spp, 128², 10k VPLs, the defaults, against
-//! brute force: the two dragons 1.16e-5 (neither step) → 6.22e-7, the many small lights
-//! 2.83e-5 → 3.40e-7, the glossy floor's worst pixel 2.88 → 0.34. How many points that takes
-//! depends on the scene: at the defaults 3,000 of the dragons' 116,372 points in rows of
-//! several, 2,231 of the many small lights', and on the thicket's straws 46,816 of 107,113.
+//! behind (and every point takes its own U of the columns whose VPL's plane passes through the
+//! pixel), is rendered again as a row of its own (`APART_SHARE` in `mod.rs`, `shade::APART_U`,
+//! `shade::HIDDEN_SHARE`). At 8 spp, 128², 10k VPLs, the defaults, against brute force: the two
+//! dragons 1.16e-5 (neither step) → 6.22e-7, the many small lights 2.83e-5 → 3.40e-7, the
+//! glossy floor's worst pixel 2.88 → 0.34. How many points that takes depends on the scene: at
+//! the defaults 3,000 of the dragons' 116,372 points in rows of several, 2,231 of the many
+//! small lights', and on the thicket's straws 46,816 of 107,113.
 
 use glam::Vec3;
 

@@ -31,10 +31,10 @@
 //!   time (α 0.01, ε_row 0.3: 4.4e-6 in 0.20 s against 2.3e-6 in 0.83 s). `--no-sample-merging` is
 //!   its ablation switch. A row's points share its visibility, but a point whose largest columns'
 //!   unshadowed values differ from the row's is shaded with its own ([`shade::members`]); each
-//!   point traces rays to those of the row's 8 largest columns whose visibility changes among the
-//!   neighbouring rows (`--check-neighbours`) and is shaded with its own visibility of those that
-//!   it sees otherwise than the row. A point is rendered again as a row of its own, in slices of
-//!   such points, where those differences carry more than [`APART_SHARE`] of the row's radiance,
+//!   point traces rays to the row's 8 largest columns (with `--check-neighbours`, only those whose
+//!   visibility changes among the neighbouring rows) and is shaded with its own visibility of those
+//!   that it sees otherwise than the row. A point is rendered again as a row of its own, in slices
+//!   of such points, where those differences carry more than [`APART_SHARE`] of the row's radiance,
 //!   where its own unshadowed values of the row's largest columns differ from the row's by more
 //!   than [`shade::APART_U`], or where it sees light the row cannot (columns whose VPL's plane
 //!   passes between the row and its points, [`shade::HIDDEN_SHARE`]); of the columns near those
@@ -718,23 +718,26 @@ impl SamplingRecovery {
                     &mut values,
                 );
                 let mut top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
-                // `--check-neighbours` (`p.check_neighbours`, 8 by default): the points check only
-                // those of the largest columns whose visibility differs between the row and one of
-                // its this many nearest rows in the slice (about the ring of pixels around it:
-                // [`prediction::RowNeighbours`]); where a column is seen alike over the
+                // `--check-neighbours` (`p.check_neighbours`, off by default): the points check
+                // only those of the largest columns whose visibility differs between the row and
+                // one of its this many nearest rows in the slice (about the ring of pixels around
+                // it at 8: [`prediction::RowNeighbours`]); where a column is seen alike over the
                 // neighbourhood, a point inside the pixel is taken to see it alike too. A row with
                 // fewer neighbours checks them all. At 8 spp (128², 10k VPLs, α 0.02, ρ₀ 0.02,
-                // ε_row 0.3), one render each against checking every largest column: 48 % fewer
-                // shadow rays on the Cornell box (0.847 M → 0.437 M) for a relative MSE 1.0 %
-                // higher; 17–54 % fewer on six other scenes (the slats 1.76 M → 1.46 M, the two
-                // dragons 1.34 M → 0.94 M, the glossy floor 0.70 M → 0.33 M) for a relative MSE
-                // from 0.3 % lower (corner light) to 1.6 % higher (many small lights); 7 % fewer on
-                // the thicket, whose error moves with which points go apart (relative MSE 3 %
-                // lower, pixels more than 25 % off 5.3 % → 6.1 %). The worst pixel is unchanged but
-                // on the two dragons, 0.60 → 0.67 (pixels more than 25 % off 0.055 % → 0.079 %). 16
-                // neighbours saved about as many rays for a relative MSE 0.4–0.8 % higher than
-                // checking every column on the Cornell box, the slats and the dragons (8: 0.75–1.3
-                // %), and took 7 % longer on the Cornell box (interleaved, 7 rounds).
+                // ε_row 0.3), one render each, 8 against every largest column: 48 % fewer shadow
+                // rays on the Cornell box (0.847 M → 0.437 M) for a relative MSE 1.0 % higher,
+                // 1.076× faster (interleaved, 7 rounds); 17–54 % fewer on six other scenes for a
+                // relative MSE from 0.3 % lower (corner light) to 1.6 % higher (many small lights),
+                // the two dragons 1.035× faster, the glossy floor 0.988× (its rays are cheap); 7 %
+                // fewer on the thicket; the dragons' worst pixel 0.60 → 0.67. 16 neighbours saved
+                // about as many rays for a relative MSE 0.4–0.8 % higher than checking every column
+                // on the Cornell box, the slats and the dragons (8: 0.75–1.3 %) and took 7 % longer
+                // on the Cornell box. Not the default, since the finer the setting the worse the
+                // trade: in the spp8 suite's run with 8 on every rung (`89f0e5f`), at the defaults
+                // 3–11 % fewer rays for a relative MSE up to 9 % higher (the Cornell box 2.38e-7 →
+                // 2.60e-7) and 77 % higher on the many small lights (4.4e-7 → 7.8e-7; at α 0.006,
+                // ε_row 0.02, 28 %). Requiring the row's own entry traced, or 2–3 traced
+                // neighbours, still gave 7.8e-7 there and saved 5 % of the rays.
                 let nearest = neighbours.of(k);
                 let around = p.check_neighbours;
                 if around > 0 && nearest.len() >= around {
