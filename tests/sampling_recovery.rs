@@ -484,11 +484,11 @@ fn merged_rows_see_a_lamp_whose_plane_crosses_the_pixel() {
 
 /// A merged row's points check only those of the row's largest columns whose visibility
 /// changes among its nearest rows (`--check-neighbours`): on the slats, whose thin shadows
-/// cross pixels, fewer shadow rays for about the error of checking every largest column, and
-/// far less error than checking none. Measured at 64², 2k VPLs, 8 spp, α 0.02, ρ₀ 2 %, ε_row
-/// 0.3 (`compare` against brute force): 590k shadow rays and relative MSE 1.65e-3 checking
-/// every column, 520k and 1.70e-3 with 8 neighbours (worst pixel 0.40 both), 218k and 4.58e-3
-/// (worst pixel 0.62) checking none.
+/// cross pixels, fewer shadow rays for about the error of checking every largest column.
+/// Measured at 64², 2k VPLs, 8 spp, α 0.02, ρ₀ 2 %, ε_row 0.3 (`compare` against brute force):
+/// 590k shadow rays and relative MSE 1.65e-3 checking every column, 520k and 1.70e-3 with 8
+/// neighbours (worst pixel 0.40 both); a build that checked none gave 218k and 4.58e-3 (worst
+/// pixel 0.62), which the error bounds here reject.
 #[test]
 fn merged_rows_check_only_columns_whose_visibility_changes_around_the_pixel() {
     let s = scene("stress/slats.toml", 64, 2_000);

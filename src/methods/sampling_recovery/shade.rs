@@ -177,7 +177,7 @@ pub fn members(
             continue;
         }
         let mut sum = DVec3::ZERO;
-        // `top` then `rest`.
+        // `lit` is `top` and then the rest.
         for &(c, j, v) in &lit {
             let u = if c < small && !near[j as usize] {
                 matrix.u_rgb[matrix.at(i, j as usize)]
