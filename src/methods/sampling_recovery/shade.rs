@@ -27,9 +27,15 @@ pub fn visibility(
     if let (Entry::Unknown, Some(s)) = (e, recovery) {
         return recovered(s, matrix, k) / matrix.u[k] as f64;
     }
-    // A select rather than a jump on the state: the states along a row are mixed.
-    let lit = (e == Entry::Visible) | ((e == Entry::Unknown) & guesses.visible(k));
-    if lit { 1.0 } else { 0.0 }
+    if lit(e, guesses, k) { 1.0 } else { 0.0 }
+}
+
+/// Whether entry `k`, in state `e`, is lit where the slice is not recovered: traced visible, or
+/// untraced and predicted visible. A select rather than a jump on the state: the states along
+/// a row or a column are mixed.
+#[inline]
+fn lit(e: Entry, guesses: &Guesses, k: usize) -> bool {
+    (e == Entry::Visible) | ((e == Entry::Unknown) & guesses.visible(k))
 }
 
 /// The radiance of every row of `matrix`, from the recovered matrix where `recovery` is given,
@@ -46,8 +52,11 @@ pub fn shade(matrix: &Reduced, guesses: &Guesses, recovery: Option<&Separated>) 
             let u_rgb = &matrix.u_rgb[at..][..matrix.m];
             for (i, (row, (&e, &u))) in radiance.iter_mut().zip(state.iter().zip(u_rgb)).enumerate()
             {
-                let lit = e == Entry::Visible || (e == Entry::Unknown && guesses.visible(at + i));
-                *row += if lit { u.as_dvec3() } else { DVec3::ZERO };
+                *row += if lit(e, guesses, at + i) {
+                    u.as_dvec3()
+                } else {
+                    DVec3::ZERO
+                };
             }
         }
         return radiance.into_iter().map(|r| r.as_vec3()).collect();
