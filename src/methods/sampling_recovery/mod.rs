@@ -335,6 +335,9 @@ pub const APART_SHARE: f64 = 0.01;
 /// gave the slats 3.73e-7 and a worst pixel of 0.47 for 0.30.
 pub const CHECKED_FIRST: usize = 3;
 
+/// Rows gathered at a time for [`shade::members`] ([`shade::RowBlock`]).
+const ROW_BLOCK: usize = 64;
+
 /// What [`SamplingRecovery::render_rows`] gives: the rows' output, and for merged rows the
 /// points shaded on their own.
 struct RowsOutput {
@@ -688,7 +691,14 @@ impl SamplingRecovery {
             let mut receivers = Vec::new();
             let mut values = Vec::new();
             let mut others: Vec<u32> = Vec::new();
+            let merged_row = |k: usize| m.merged.members_of(rows[k] as usize).len() >= 2;
+            // The merged rows' lit entries and largest columns, a block of rows at a time.
+            let mut block = shade::RowBlock::default();
             for (k, &row) in rows.iter().enumerate() {
+                if k % ROW_BLOCK == 0 {
+                    let end = (k + ROW_BLOCK).min(rows.len());
+                    block.fill(&matrix, &filled.guesses, recovered, k..end, merged_row);
+                }
                 let of = m.merged.members_of(row as usize);
                 if of.len() < 2 {
                     continue;
@@ -707,17 +717,18 @@ impl SamplingRecovery {
                     ShadingPoint::new(gp, &ctx.scene.materials[gp.material as usize])
                 }));
                 values.clear();
+                let own_sum = block.own(k);
                 shade::members(
                     &matrix,
-                    &filled.guesses,
-                    recovered,
                     k,
+                    block.lit(k),
+                    own_sum,
                     radiance[k],
                     &receivers,
                     ctx.shading.d_min2,
                     &mut values,
                 );
-                let mut top = shade::largest_columns(&matrix, k, shade::PROBE_COLUMNS);
+                let mut top = block.largest(k);
                 // `--check-neighbours` (`p.check_neighbours`, off by default): the points check
                 // only those of the largest columns whose visibility differs between the row and
                 // one of its this many nearest rows in the slice (about the ring of pixels around

@@ -859,6 +859,13 @@ fn bit(words: &[u64], k: usize) -> bool {
 pub struct Guesses(Vec<u64>);
 
 impl Guesses {
+    /// The predictions `bits` (bit k of word k / 64 for entry k): for tests of what is done
+    /// with them.
+    #[cfg(test)]
+    pub(super) fn from_bits(bits: Vec<u64>) -> Self {
+        Self(bits)
+    }
+
     /// Whether the untraced entry `k` is predicted visible.
     #[inline]
     pub fn visible(&self, k: usize) -> bool {

@@ -88,6 +88,135 @@ pub enum Member {
     Apart,
 }
 
+/// A lit entry of a merged row, as [`members`] reads it: its luminance V̂ · U, its column, V̂
+/// and U (RGB).
+pub type Lit = (f32, u32, f64, Vec3);
+
+/// What [`members`] and the points' checks read of a block of a slice's rows, gathered in one
+/// pass down the columns ([`RowBlock::fill`]): along a row of the column-major matrix each
+/// entry is a column's length from the last, down a column a block's entries lie side by
+/// side. Each row's lit entries and sums are found in column order, as they were row by row,
+/// so they are the same values (test below).
+#[derive(Default)]
+pub struct RowBlock {
+    /// The block's first row.
+    start: usize,
+    /// The matrix's columns.
+    n: usize,
+    /// Row `r` of the block's lit entries in column order: `lit[r * n..][..count[r]]`.
+    lit: Vec<Lit>,
+    count: Vec<usize>,
+    /// Per row, Σ_j V̂_ij · U_ij (RGB) in column order.
+    own: Vec<DVec3>,
+    /// Per row, its [`PROBE_COLUMNS`] largest columns by U (U > 0): (U, column), the largest
+    /// first, ties by column, as [`largest_columns`] orders them.
+    largest: Vec<Vec<(f32, u32)>>,
+    /// Per row, the U a column must exceed to be among its largest so far: 0 until it holds
+    /// [`PROBE_COLUMNS`], then the least of them (a later column with an equal U ranks after).
+    least: Vec<f32>,
+}
+
+impl RowBlock {
+    /// Rows `rows` of `matrix`, those for which `wanted` holds (the others are left empty).
+    /// Where the slice is not recovered (V̂ 1 or 0) an entry is written to its row's list
+    /// whether lit or not and the list's end moved past it only if lit, and its U · V̂ added
+    /// to the row's sum either way (adding 0 leaves the sum as it was): the states along a
+    /// row are mixed, and a jump on each would be mispredicted.
+    pub fn fill(
+        &mut self,
+        matrix: &Reduced,
+        guesses: &Guesses,
+        recovery: Option<&Separated>,
+        rows: std::ops::Range<usize>,
+        wanted: impl Fn(usize) -> bool,
+    ) {
+        let (len, n) = (rows.len(), matrix.n);
+        self.start = rows.start;
+        self.n = n;
+        // Every place is written before it is read: kept from block to block, not cleared.
+        if self.lit.len() < len * n {
+            self.lit.resize(len * n, (0.0, 0, 0.0, Vec3::ZERO));
+        }
+        self.count.clear();
+        self.count.resize(len, 0);
+        self.own.clear();
+        self.own.resize(len, DVec3::ZERO);
+        self.largest
+            .resize_with(len.max(self.largest.len()), Vec::new);
+        for largest in &mut self.largest[..len] {
+            largest.clear();
+        }
+        self.least.clear();
+        self.least.resize(len, 0.0);
+        let want: Vec<bool> = rows.clone().map(wanted).collect();
+        let (count, own, least) = (&mut self.count[..], &mut self.own[..], &mut self.least[..]);
+        for j in 0..n {
+            let at = matrix.at(rows.start, j);
+            let (state, us, rgbs) = (
+                &matrix.state[at..][..len],
+                &matrix.u[at..][..len],
+                &matrix.u_rgb[at..][..len],
+            );
+            for r in 0..len {
+                if !want[r] {
+                    continue;
+                }
+                let k = at + r;
+                let u = us[r];
+                if u > least[r] {
+                    let largest = &mut self.largest[r];
+                    keep_largest(largest, (u, j as u32), PROBE_COLUMNS);
+                    if largest.len() == PROBE_COLUMNS {
+                        least[r] = largest[PROBE_COLUMNS - 1].0;
+                    }
+                }
+                // 0 where U = 0, too.
+                let v = match recovery {
+                    None => f64::from(u8::from(lit(state[r], guesses, k))),
+                    Some(_) => visibility(matrix, guesses, recovery, k),
+                };
+                let rgb = rgbs[r];
+                self.lit[r * n + count[r]] = (u * v as f32, j as u32, v, rgb);
+                count[r] += usize::from(v != 0.0);
+                own[r] += rgb.as_dvec3() * v;
+            }
+        }
+    }
+
+    /// Row `i`'s lit entries (row `i` of the slice, in the block): [`members`] reorders them.
+    pub fn lit(&mut self, i: usize) -> &mut [Lit] {
+        let r = i - self.start;
+        &mut self.lit[r * self.n..][..self.count[r]]
+    }
+
+    /// Row `i`'s Σ_j V̂_ij · U_ij.
+    pub fn own(&self, i: usize) -> DVec3 {
+        self.own[i - self.start]
+    }
+
+    /// Row `i`'s largest columns, the largest first: those of [`largest_columns`].
+    pub fn largest(&self, i: usize) -> Vec<u32> {
+        self.largest[i - self.start]
+            .iter()
+            .map(|&(_, j)| j)
+            .collect()
+    }
+}
+
+/// Put `(u, j)` into `largest` (at most `count`, the largest U first, ties by column) if it
+/// belongs there; columns come in increasing order, so an equal U ranks after those held.
+#[inline]
+fn keep_largest(largest: &mut Vec<(f32, u32)>, (u, j): (f32, u32), count: usize) {
+    if largest.len() == count && largest.last().is_none_or(|&(w, _)| u <= w) {
+        return;
+    }
+    let at = largest.partition_point(|&(w, _)| w >= u);
+    if largest.len() == count {
+        largest.pop();
+    }
+    largest.insert(at, (u, j));
+}
+
 /// How each gather point that row `i` of `matrix` stands for (a merged row, see
 /// [`merge`](super::merge)) is shaded. A point goes apart where its own U of the columns the
 /// row does not see, those whose VPL's plane or the row's tangent plane passes between the
@@ -107,30 +236,19 @@ pub enum Member {
 /// Columns giving less than [`SMALL_SHARE`] of the row's radiance keep the row's value, but
 /// for those near the planes, where U changes by any factor across a pixel (the corner
 /// light's ceiling along the lamp's plane: 1.87 for 2.79). Never below zero.
+///
+/// `lit` and `own` are the row's lit entries and Σ_j V̂_ij · U_ij from [`RowBlock`].
 #[allow(clippy::too_many_arguments)]
 pub fn members(
     matrix: &Reduced,
-    guesses: &Guesses,
-    recovery: Option<&Separated>,
     i: usize,
+    lit: &mut [Lit],
+    own: DVec3,
     row_radiance: Vec3,
     points: &[ShadingPoint],
     d_min2: f32,
     out: &mut Vec<Member>,
 ) {
-    // The row's lit entries: (its luminance V̂ · U, column, V̂).
-    let mut lit: Vec<(f32, u32, f64)> = Vec::new();
-    let mut own = DVec3::ZERO;
-    for j in 0..matrix.n {
-        let k = matrix.at(i, j);
-        // 0 where U = 0, too.
-        let v = visibility(matrix, guesses, recovery, k);
-        if v == 0.0 {
-            continue;
-        }
-        own += matrix.u_rgb[k].as_dvec3() * v;
-        lit.push((matrix.u[k] * v as f32, j as u32, v));
-    }
     // The largest first (ties by column: deterministic).
     let probes = PROBE_COLUMNS.min(lit.len());
     if probes > 0 && probes < lit.len() {
@@ -153,14 +271,14 @@ pub fn members(
         .filter(|&j| near[j as usize] && matrix.state[matrix.at(i, j as usize)] == Entry::Zero)
         .collect();
     let top = &lit[..probes];
-    let top_row: f64 = top.iter().map(|&(c, _, _)| c as f64).sum();
+    let top_row: f64 = top.iter().map(|&(c, _, _, _)| c as f64).sum();
     // The lit columns near the planes, and the row's sum of V̂ · U over them.
-    let grazing: Vec<(f32, u32, f64)> = lit
+    let grazing: Vec<Lit> = lit
         .iter()
         .copied()
-        .filter(|&(_, j, _)| near[j as usize])
+        .filter(|&(_, j, _, _)| near[j as usize])
         .collect();
-    let grazing_row: f64 = grazing.iter().map(|&(c, _, _)| c as f64).sum();
+    let grazing_row: f64 = grazing.iter().map(|&(c, _, _, _)| c as f64).sum();
     let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
@@ -172,13 +290,16 @@ pub fn members(
             out.push(Member::Apart);
             continue;
         }
-        let top_own: f64 = top.iter().map(|&(_, j, v)| own_luminance(j) * v).sum();
+        let top_own: f64 = top.iter().map(|&(_, j, v, _)| own_luminance(j) * v).sum();
         let differ = (top_own - top_row).abs();
         if differ > APART_U as f64 * top_row {
             out.push(Member::Apart);
             continue;
         }
-        let grazing_own: f64 = grazing.iter().map(|&(_, j, v)| own_luminance(j) * v).sum();
+        let grazing_own: f64 = grazing
+            .iter()
+            .map(|&(_, j, v, _)| own_luminance(j) * v)
+            .sum();
         if differ <= OWN_SHARE as f64 * top_row
             && (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance
         {
@@ -187,9 +308,9 @@ pub fn members(
         }
         let mut sum = DVec3::ZERO;
         // `lit` is `top` and then the rest.
-        for &(c, j, v) in &lit {
+        for &(c, j, v, rgb) in lit.iter() {
             let u = if c < small && !near[j as usize] {
-                matrix.u_rgb[matrix.at(i, j as usize)]
+                rgb
             } else {
                 p.unshadowed(column(j), d_min2)
             };
@@ -231,7 +352,9 @@ pub const HIDDEN_SHARE: f32 = 0.02;
 pub const SMALL_SHARE: f32 = 1e-3;
 
 /// The columns of row `i` with the largest unshadowed luminance (at most `count`, U > 0), the
-/// largest first; ties by column.
+/// largest first; ties by column: what [`RowBlock::largest`] finds for a block of rows, row by
+/// row.
+#[cfg(test)]
 pub fn largest_columns(matrix: &Reduced, i: usize, count: usize) -> Vec<u32> {
     let mut lit: Vec<(f32, u32)> = (0..matrix.n)
         .map(|j| (matrix.u[matrix.at(i, j)], j as u32))
@@ -244,4 +367,64 @@ pub fn largest_columns(matrix: &Reduced, i: usize, count: usize) -> Vec<u32> {
     }
     lit.sort_unstable_by(order);
     lit.into_iter().map(|(_, j)| j).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::methods::sampling_recovery::matrix::tests::NoTracer;
+    use crate::rng::{Domain, Rng};
+
+    /// A block's lit entries, sums and largest columns are those found row by row, for rows
+    /// in and out of the blocks' first and last, with ties in U.
+    #[test]
+    fn a_block_of_rows_holds_what_each_row_gives_on_its_own() {
+        let mut rng = Rng::new(3, Domain::Method, 0);
+        let tracer = NoTracer;
+        let (m, n) = (150, 37);
+        let mut matrix = Reduced::blank(m, n, &tracer);
+        let states = [Entry::Zero, Entry::Unknown, Entry::Visible, Entry::Blocked];
+        for k in 0..m * n {
+            let e = states[rng.below(4) as usize];
+            // Eighths, so that rows hold equal U in several columns.
+            let u = match e {
+                Entry::Zero => 0.0,
+                _ => (1 + rng.below(8)) as f32 / 8.0,
+            };
+            matrix.state[k] = e;
+            matrix.u[k] = u;
+            matrix.u_rgb[k] = Vec3::new(u, 0.5 * u, 2.0 * u);
+        }
+        let words = (m * n).div_ceil(64);
+        let bits = (0..words)
+            .map(|_| (rng.next_u32() as u64) << 32 | rng.next_u32() as u64)
+            .collect();
+        let guesses = Guesses::from_bits(bits);
+        let wanted = |i: usize| i % 5 != 3;
+        let mut block = RowBlock::default();
+        let mut checked = 0;
+        for start in (0..m).step_by(64) {
+            let rows = start..(start + 64).min(m);
+            block.fill(&matrix, &guesses, None, rows.clone(), wanted);
+            for i in rows.filter(|&i| wanted(i)) {
+                let (mut lit, mut own) = (Vec::new(), DVec3::ZERO);
+                for j in 0..n {
+                    let k = matrix.at(i, j);
+                    let v = visibility(&matrix, &guesses, None, k);
+                    if v != 0.0 {
+                        own += matrix.u_rgb[k].as_dvec3() * v;
+                        lit.push((matrix.u[k] * v as f32, j as u32, v, matrix.u_rgb[k]));
+                    }
+                }
+                assert!(!lit.is_empty());
+                assert_eq!(block.lit(i), &lit[..], "row {i}");
+                assert_eq!(block.own(i), own, "row {i}");
+                let largest = largest_columns(&matrix, i, PROBE_COLUMNS);
+                assert_eq!(largest.len(), PROBE_COLUMNS);
+                assert_eq!(block.largest(i), largest, "row {i}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, m - m / 5);
+    }
 }
