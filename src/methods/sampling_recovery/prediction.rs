@@ -866,6 +866,19 @@ impl Guesses {
         Self(bits)
     }
 
+    /// The predictions of entries `k..k + 64` as bit i of the word for entry `k + i` (0 past
+    /// the last entry).
+    #[inline]
+    pub fn visible_from(&self, k: usize) -> u64 {
+        let (w, s) = (k / 64, k % 64);
+        let low = self.0.get(w).map_or(0, |&x| x >> s);
+        let high = match s {
+            0 => 0,
+            s => self.0.get(w + 1).map_or(0, |&x| x << (64 - s)),
+        };
+        low | high
+    }
+
     /// Whether the untraced entry `k` is predicted visible.
     #[inline]
     pub fn visible(&self, k: usize) -> bool {

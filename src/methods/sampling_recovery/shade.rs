@@ -5,7 +5,7 @@
 
 use glam::{DVec3, Vec3};
 
-use super::matrix::{Entry, Reduced};
+use super::matrix::{Entry, LOW, Reduced, gather_bits};
 use super::prediction::Guesses;
 use super::recovery::recovered;
 use super::separation::Separated;
@@ -118,10 +118,11 @@ pub struct RowBlock {
 
 impl RowBlock {
     /// Rows `rows` of `matrix`, those for which `wanted` holds (the others are left empty).
-    /// Where the slice is not recovered (V̂ 1 or 0) an entry is written to its row's list
+    /// Where the slice is recovered (V̂ any value) an entry is written to its row's list
     /// whether lit or not and the list's end moved past it only if lit, and its U · V̂ added
     /// to the row's sum either way (adding 0 leaves the sum as it was): the states along a
-    /// row are mixed, and a jump on each would be mispredicted.
+    /// row are mixed, and a jump on each would be mispredicted. Where it is not, see
+    /// [`RowBlock::fill_predicted`].
     pub fn fill(
         &mut self,
         matrix: &Reduced,
@@ -149,6 +150,10 @@ impl RowBlock {
         self.least.clear();
         self.least.resize(len, 0.0);
         let want: Vec<bool> = rows.clone().map(wanted).collect();
+        if recovery.is_none() {
+            self.fill_predicted(matrix, guesses, rows.start, &want);
+            return;
+        }
         let (count, own, least) = (&mut self.count[..], &mut self.own[..], &mut self.least[..]);
         for j in 0..n {
             let at = matrix.at(rows.start, j);
@@ -179,6 +184,56 @@ impl RowBlock {
                 self.lit[r * n + count[r]] = (u * v as f32, j as u32, v, rgb);
                 count[r] += usize::from(v != 0.0);
                 own[r] += rgb.as_dvec3() * v;
+            }
+        }
+    }
+
+    /// [`RowBlock::fill`] where the slice is not recovered (V̂ is 1 or 0), 64 rows of a column
+    /// at a time as bit sets: its rows lit (traced visible, or untraced and predicted
+    /// visible) and its rows with U > 0, whose set bits alone are visited. The entries a
+    /// row does not see add nothing to its sum (0 · U, which leaves it as it was).
+    fn fill_predicted(&mut self, matrix: &Reduced, guesses: &Guesses, start: usize, want: &[bool]) {
+        let (len, n) = (want.len(), matrix.n);
+        let wanted: Vec<u64> = want
+            .chunks(64)
+            .map(|c| c.iter().rev().fold(0, |w, &b| w << 1 | u64::from(b)))
+            .collect();
+        for j in 0..n {
+            let at = matrix.at(start, j);
+            let (state, us, rgbs) = (
+                &matrix.state[at..][..len],
+                &matrix.u[at..][..len],
+                &matrix.u_rgb[at..][..len],
+            );
+            for (w, chunk) in state.chunks(64).enumerate() {
+                let [visible, unknown, nonzero] = gather_bits(chunk, |x| {
+                    [(x >> 1) & !x & LOW, x & !(x >> 1) & LOW, (x | x >> 1) & LOW]
+                });
+                let base = 64 * w;
+                let lit = (visible | unknown & guesses.visible_from(at + base)) & wanted[w];
+                let mut left = lit;
+                while left != 0 {
+                    let r = base + left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    let rgb = rgbs[r];
+                    self.lit[r * n + self.count[r]] = (us[r], j as u32, 1.0, rgb);
+                    self.count[r] += 1;
+                    self.own[r] += rgb.as_dvec3();
+                }
+                // U > 0 exactly where the state is not Zero.
+                let mut left = nonzero & wanted[w];
+                while left != 0 {
+                    let r = base + left.trailing_zeros() as usize;
+                    left &= left - 1;
+                    let u = us[r];
+                    if u > self.least[r] {
+                        let largest = &mut self.largest[r];
+                        keep_largest(largest, (u, j as u32), PROBE_COLUMNS);
+                        if largest.len() == PROBE_COLUMNS {
+                            self.least[r] = largest[PROBE_COLUMNS - 1].0;
+                        }
+                    }
+                }
             }
         }
     }
