@@ -154,36 +154,31 @@ impl RowBlock {
             self.fill_predicted(matrix, guesses, rows.start, &want);
             return;
         }
-        let (count, own, least) = (&mut self.count[..], &mut self.own[..], &mut self.least[..]);
         for j in 0..n {
             let at = matrix.at(rows.start, j);
-            let (state, us, rgbs) = (
-                &matrix.state[at..][..len],
-                &matrix.u[at..][..len],
-                &matrix.u_rgb[at..][..len],
-            );
-            for r in 0..len {
-                if !want[r] {
-                    continue;
-                }
-                let k = at + r;
+            let (us, rgbs) = (&matrix.u[at..][..len], &matrix.u_rgb[at..][..len]);
+            for r in (0..len).filter(|&r| want[r]) {
                 let u = us[r];
-                if u > least[r] {
-                    let largest = &mut self.largest[r];
-                    keep_largest(largest, (u, j as u32), PROBE_COLUMNS);
-                    if largest.len() == PROBE_COLUMNS {
-                        least[r] = largest[PROBE_COLUMNS - 1].0;
-                    }
-                }
+                self.offer(r, u, j);
                 // 0 where U = 0, too.
-                let v = match recovery {
-                    None => f64::from(u8::from(lit(state[r], guesses, k))),
-                    Some(_) => visibility(matrix, guesses, recovery, k),
-                };
+                let v = visibility(matrix, guesses, recovery, at + r);
                 let rgb = rgbs[r];
-                self.lit[r * n + count[r]] = (u * v as f32, j as u32, v, rgb);
-                count[r] += usize::from(v != 0.0);
-                own[r] += rgb.as_dvec3() * v;
+                self.lit[r * n + self.count[r]] = (u * v as f32, j as u32, v, rgb);
+                self.count[r] += usize::from(v != 0.0);
+                self.own[r] += rgb.as_dvec3() * v;
+            }
+        }
+    }
+
+    /// Column `j`, with U = `u` at row `r` of the block, among the row's largest if it
+    /// belongs there.
+    #[inline]
+    fn offer(&mut self, r: usize, u: f32, j: usize) {
+        if u > self.least[r] {
+            let largest = &mut self.largest[r];
+            keep_largest(largest, (u, j as u32), PROBE_COLUMNS);
+            if largest.len() == PROBE_COLUMNS {
+                self.least[r] = largest[PROBE_COLUMNS - 1].0;
             }
         }
     }
@@ -225,14 +220,7 @@ impl RowBlock {
                 while left != 0 {
                     let r = base + left.trailing_zeros() as usize;
                     left &= left - 1;
-                    let u = us[r];
-                    if u > self.least[r] {
-                        let largest = &mut self.largest[r];
-                        keep_largest(largest, (u, j as u32), PROBE_COLUMNS);
-                        if largest.len() == PROBE_COLUMNS {
-                            self.least[r] = largest[PROBE_COLUMNS - 1].0;
-                        }
-                    }
+                    self.offer(r, us[r], j);
                 }
             }
         }
@@ -431,7 +419,8 @@ mod tests {
     use crate::rng::{Domain, Rng};
 
     /// A block's lit entries, sums and largest columns are those found row by row, for rows
-    /// in and out of the blocks' first and last, with ties in U.
+    /// in and out of the blocks' first and last, with ties in U, where the slice is predicted
+    /// (V̂ 1 or 0) and where it is recovered (V̂ fractional).
     #[test]
     fn a_block_of_rows_holds_what_each_row_gives_on_its_own() {
         let mut rng = Rng::new(3, Domain::Method, 0);
@@ -455,31 +444,41 @@ mod tests {
             .map(|_| (rng.next_u32() as u64) << 32 | rng.next_u32() as u64)
             .collect();
         let guesses = Guesses::from_bits(bits);
+        // A recovered slice: V̂ of an untraced entry its recovered value over U, in [0, 1].
+        let recovered = Separated {
+            low_rank: nalgebra::DMatrix::from_fn(m, n, |i, j| {
+                matrix.u[matrix.at(i, j)] as f64 * ((i + 3 * j) % 5) as f64 / 4.0
+            }),
+            sparse: nalgebra::DMatrix::zeros(m, n),
+            report: Default::default(),
+        };
         let wanted = |i: usize| i % 5 != 3;
         let mut block = RowBlock::default();
         let mut checked = 0;
-        for start in (0..m).step_by(64) {
-            let rows = start..(start + 64).min(m);
-            block.fill(&matrix, &guesses, None, rows.clone(), wanted);
-            for i in rows.filter(|&i| wanted(i)) {
-                let (mut lit, mut own) = (Vec::new(), DVec3::ZERO);
-                for j in 0..n {
-                    let k = matrix.at(i, j);
-                    let v = visibility(&matrix, &guesses, None, k);
-                    if v != 0.0 {
-                        own += matrix.u_rgb[k].as_dvec3() * v;
-                        lit.push((matrix.u[k] * v as f32, j as u32, v, matrix.u_rgb[k]));
+        for recovery in [None, Some(&recovered)] {
+            for start in (0..m).step_by(64) {
+                let rows = start..(start + 64).min(m);
+                block.fill(&matrix, &guesses, recovery, rows.clone(), wanted);
+                for i in rows.filter(|&i| wanted(i)) {
+                    let (mut lit, mut own) = (Vec::new(), DVec3::ZERO);
+                    for j in 0..n {
+                        let k = matrix.at(i, j);
+                        let v = visibility(&matrix, &guesses, recovery, k);
+                        if v != 0.0 {
+                            own += matrix.u_rgb[k].as_dvec3() * v;
+                            lit.push((matrix.u[k] * v as f32, j as u32, v, matrix.u_rgb[k]));
+                        }
                     }
+                    assert!(!lit.is_empty());
+                    assert_eq!(block.lit(i), &lit[..], "row {i}");
+                    assert_eq!(block.own(i), own, "row {i}");
+                    let largest = largest_columns(&matrix, i, PROBE_COLUMNS);
+                    assert_eq!(largest.len(), PROBE_COLUMNS);
+                    assert_eq!(block.largest(i), largest, "row {i}");
+                    checked += 1;
                 }
-                assert!(!lit.is_empty());
-                assert_eq!(block.lit(i), &lit[..], "row {i}");
-                assert_eq!(block.own(i), own, "row {i}");
-                let largest = largest_columns(&matrix, i, PROBE_COLUMNS);
-                assert_eq!(largest.len(), PROBE_COLUMNS);
-                assert_eq!(block.largest(i), largest, "row {i}");
-                checked += 1;
             }
         }
-        assert_eq!(checked, m - m / 5);
+        assert_eq!(checked, 2 * (m - m / 5));
     }
 }
