@@ -439,7 +439,22 @@ fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
 
 #[test]
 fn the_shipped_suites_load() {
-    for name in ["default", "quick", "scale", "spp8", "stress"] {
+    // Every suite in suites/ loads, and the six the README documents are among them.
+    let mut names: Vec<String> =
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("suites"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+            .collect();
+    names.sort();
+    for name in ["default", "quick", "scale", "spp8", "stress", "truth"] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "suites/{name}.toml is missing"
+        );
+    }
+    for name in &names {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("suites/{name}.toml"));
         let suite = Suite::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         for s in &suite.scenes {
