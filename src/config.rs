@@ -445,6 +445,22 @@ pub struct SceneOverrides {
     /// file's vpl.max_depth, else 4].
     #[arg(long, value_parser = within::<u32>(DEPTHS))]
     pub max_depth: Option<u32>,
+    /// d_min, the clamping distance of the VPLs' geometry term 1 / max(d², d_min²), in scene
+    /// units, finite and ≥ 0. Smaller takes out less of the light near each VPL (less bias
+    /// against a path-traced truth) and lets in more of its noise (bright blotches near
+    /// VPLs: raise --vpls with it); 0 clamps nothing [default: the scene file's
+    /// vpl.clamp_distance, else 0.05 × half the diagonal of the box of what the camera sees and
+    /// the lights]
+    #[arg(long, value_parser = parse_clamp_distance)]
+    pub clamp_distance: Option<f32>,
+}
+
+/// Parse a clamping distance: a finite number ≥ 0.
+pub fn parse_clamp_distance(s: &str) -> std::result::Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(d) if d.is_finite() && d >= 0.0 => Ok(d),
+        _ => Err(format!("must be a finite number ≥ 0, got '{s}'")),
+    }
 }
 
 /// Parse `WIDTHxHEIGHT`, each in [`IMAGE_SIZES`].
@@ -487,6 +503,14 @@ impl SceneOverrides {
                 return bad("the light paths' depth", DEPTHS, d.to_string());
             }
             scene.vpl.max_depth = d;
+        }
+        if let Some(d) = self.clamp_distance {
+            if !d.is_finite() || d < 0.0 {
+                return Err(Error::Param(format!(
+                    "the clamping distance must be finite and ≥ 0, got {d}"
+                )));
+            }
+            scene.vpl.clamp_distance = Some(d);
         }
         Ok(())
     }

@@ -27,8 +27,8 @@ use crate::vpl::{Vpl, VplKind};
 pub struct Shading {
     /// `d_min²` of the clamped geometry term.
     pub d_min2: f32,
-    /// Whether `d_min` is the scene file's `vpl.clamp_distance` (else it was derived from the
-    /// view, see [`Shading::new`]).
+    /// Whether `d_min` is the scene's `vpl.clamp_distance`, from its file or the command line
+    /// (else it was derived from the view, see [`Shading::new`]).
     pub clamp_from_scene: bool,
 }
 
@@ -75,8 +75,8 @@ impl Shading {
         (!self.clamp_from_scene).then(|| {
             format!(
                 "the scene sets no vpl.clamp_distance: using d_min = {:.4e}, 0.05 × half the \
-                 diagonal of what the camera sees; set it in the scene file so that the \
-                 lighting does not change with the view",
+                 diagonal of what the camera sees; set it in the scene file (or with \
+                 --clamp-distance) so that the lighting does not change with the view",
                 self.clamp_distance()
             )
         })

@@ -266,6 +266,7 @@ pub fn pixel_settings(
         "resolution": [scene.camera.width, scene.camera.height],
         "vpls": scene.vpl.count,
         "max_depth": scene.vpl.max_depth,
+        "clamp_distance": scene.vpl.clamp_distance,
         "tile_size": settings.tile_size,
         "backend": backend.name(),
         "cuts": settings.cuts,

@@ -183,6 +183,44 @@ fn zero_vpls() {
 }
 
 #[test]
+fn bad_clamp_distances() {
+    let s = quad_scene("clamp-cli", "");
+    for bad in ["-1", "nan", "inf", "x"] {
+        let flag = format!("--clamp-distance={bad}");
+        let (code, err) = cli_render(&s, &[&flag]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains("--clamp-distance"), "{bad}: {err}");
+        assert!(!s.with_file_name("out.exr").exists(), "{bad}");
+    }
+    let mut scene = scene::load(&s).unwrap();
+    for bad in [-1.0, f32::NAN, f32::INFINITY] {
+        let e = SceneOverrides {
+            clamp_distance: Some(bad),
+            ..Default::default()
+        }
+        .apply(&mut scene)
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("the clamping distance must be finite and ≥ 0"),
+            "{e}"
+        );
+    }
+    // A good one replaces the scene file's (here none) and is d_min.
+    SceneOverrides {
+        clamp_distance: Some(0.25),
+        ..Default::default()
+    }
+    .apply(&mut scene)
+    .unwrap();
+    assert_eq!(scene.vpl.clamp_distance, Some(0.25));
+    let tracer = common::tracer(Backend::Bvh, &scene);
+    let shading = manylights::shading::Shading::new(&scene, tracer.as_ref());
+    assert_eq!(shading.clamp_distance(), 0.25);
+    assert!(shading.warning().is_none());
+}
+
+#[test]
 fn camera_seeing_nothing_warns_and_writes_black() {
     // The camera looks away from the quad.
     let cam = CAMERA.replace("target = [0.5, 0.5, 0]", "target = [0.5, 0.5, 6]");

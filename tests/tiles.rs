@@ -272,6 +272,9 @@ fn bad_shares_and_bad_parts_get_clear_errors() {
         &[&p0, &other_depth],
         "settings.max_depth is 3 there and 4 here",
     );
+    // Another clamping distance, from the command line.
+    let other_clamp = part("c.exr", "1/2", &["--clamp-distance", "6"]);
+    merge(&[&p0, &other_clamp], "settings.clamp_distance is 6.0 there");
     // A part of another scene file (the same scene, one comment added).
     let copy = d.join("cornell-copy.toml");
     let text = std::fs::read_to_string(&sc).unwrap();

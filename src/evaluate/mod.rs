@@ -184,11 +184,9 @@ fn load_scene(entry: &SceneEntry, max_memory: u64) -> Result<Scene> {
         resolution: entry.resolution,
         vpls: entry.vpls,
         max_depth: entry.max_depth,
+        clamp_distance: entry.clamp_distance,
     }
     .apply(&mut scene)?;
-    if let Some(d) = entry.clamp_distance {
-        scene.vpl.clamp_distance = Some(d);
-    }
     Ok(scene)
 }
 
