@@ -437,17 +437,23 @@ fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn the_shipped_suites_load() {
-    // Every suite in suites/ loads, and the six the README documents are among them.
+/// The names (without `.toml`) of the TOML files in `folder` of the project, sorted.
+fn toml_stems(folder: &str) -> Vec<String> {
     let mut names: Vec<String> =
-        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("suites"))
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(folder))
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "toml"))
             .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
             .collect();
     names.sort();
+    names
+}
+
+#[test]
+fn the_shipped_suites_load() {
+    // Every suite in suites/ loads, and the six the README documents are among them.
+    let names = toml_stems("suites");
     for name in ["default", "quick", "scale", "spp8", "stress", "truth"] {
         assert!(
             names.iter().any(|n| n == name),
@@ -468,14 +474,7 @@ fn the_shipped_suites_load() {
     // The stress suite runs every method on every stress scene.
     let stress =
         Suite::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/stress.toml")).unwrap();
-    let mut scenes: Vec<String> =
-        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/stress"))
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-            .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
-            .collect();
-    scenes.sort();
+    let scenes = toml_stems("scenes/stress");
     let mut listed: Vec<String> = stress.scenes.iter().map(|s| s.name.clone()).collect();
     listed.sort();
     assert_eq!(scenes, listed);
