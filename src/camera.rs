@@ -56,6 +56,23 @@ impl Camera {
         let dir = (self.forward + px * self.right + py * self.up).normalize();
         Ray::new(self.position, dir, 0.0, f32::INFINITY)
     }
+
+    /// Where `p` falls on the image, in pixels: the inverse of [`Camera::ray`], so pixel
+    /// `(x, y)` covers `[x, x + 1) × [y, y + 1)`. `None` for a point not in front of the eye
+    /// (on or behind the plane through it facing the view direction), which no camera ray
+    /// reaches.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        let d = p - self.position;
+        let z = d.dot(self.forward);
+        if z.is_nan() || z <= 0.0 {
+            return None;
+        }
+        let (px, py) = (d.dot(self.right) / z, d.dot(self.up) / z);
+        Some((
+            (px / (self.aspect * self.tan_half_fov) + 1.0) * 0.5 * self.width as f32,
+            (1.0 - py / self.tan_half_fov) * 0.5 * self.height as f32,
+        ))
+    }
 }
 
 #[cfg(test)]
@@ -71,6 +88,7 @@ mod tests {
             fov_y_deg: 90.0,
             width: 200,
             height: 100,
+            emission_spp: 1,
         };
         let c = Camera::new(&s);
         let r = c.ray(100, 50, 0.0, 0.0);
@@ -86,5 +104,28 @@ mod tests {
             (left.dir.x / left.dir.z - 2.0).abs() < 1e-5,
             "aspect 2 at 90° vertical fov"
         );
+    }
+
+    #[test]
+    fn project_inverts_ray() {
+        let s = CameraSettings {
+            position: Vec3::new(1.0, 2.0, -5.0),
+            target: Vec3::new(0.5, 0.0, 3.0),
+            up: Vec3::new(0.1, 1.0, 0.0),
+            fov_y_deg: 50.0,
+            width: 64,
+            height: 48,
+            emission_spp: 1,
+        };
+        let c = Camera::new(&s);
+        for (x, y, sx, sy) in [(0, 0, 0.1, 0.2), (63, 47, 0.9, 0.99), (20, 30, 0.5, 0.5)] {
+            let r = c.ray(x, y, sx, sy);
+            let (fx, fy) = c.project(r.origin + 7.0 * r.dir).expect("in front");
+            assert!((fx - (x as f32 + sx)).abs() < 1e-3, "{fx} for {x} + {sx}");
+            assert!((fy - (y as f32 + sy)).abs() < 1e-3, "{fy} for {y} + {sy}");
+        }
+        let behind = c.position - (s.target - s.position);
+        assert_eq!(c.project(behind), None);
+        assert_eq!(c.project(c.position), None);
     }
 }

@@ -453,6 +453,13 @@ pub struct SceneOverrides {
     /// the lights]
     #[arg(long, value_parser = parse_clamp_distance)]
     pub clamp_distance: Option<f32>,
+    /// Camera samples per pixel of the emitted light seen directly. Where more than --spp,
+    /// the pixels that can see an emitter take this many stratified samples of it (primary
+    /// rays only), and the gather points give only reflected light: small bright emitters
+    /// in view stop aliasing at the gather points' rate [default: the scene file's
+    /// camera.emission_spp, else 1, the gather points' own hits]
+    #[arg(long, value_parser = within::<u32>(crate::scene::EMISSION_SPPS))]
+    pub emission_spp: Option<u32>,
 }
 
 /// Parse a clamping distance: a finite number ≥ 0.
@@ -511,6 +518,16 @@ impl SceneOverrides {
                 )));
             }
             scene.vpl.clamp_distance = Some(d);
+        }
+        if let Some(n) = self.emission_spp {
+            if !crate::scene::EMISSION_SPPS.contains(n as f64) {
+                return bad(
+                    "the emitted light's samples per pixel",
+                    crate::scene::EMISSION_SPPS,
+                    n.to_string(),
+                );
+            }
+            scene.camera.emission_spp = n;
         }
         Ok(())
     }

@@ -4,6 +4,13 @@
 //! stratifies the pixel (a jittered grid when `spp` is a square, N-rooks otherwise). Hits on the
 //! front of an emitter add its radiance to the pixel's emitted light; misses leave the pixel
 //! black. Normals face the viewer, since every surface reflects on both sides.
+//!
+//! Where the scene's `camera.emission_spp` is more than `spp`, the emitted light seen directly
+//! has samples of its own instead: that many per pixel, stratified the same way, on their own
+//! streams, in the pixels under the screen-space box of a front-facing emitter triangle (the
+//! others cannot see one). The pixel's emitted and reflected light are then two unbiased
+//! estimates of two integrals over the pixel, and a small bright emitter's edges stop aliasing
+//! at the gather points' rate.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -126,6 +133,8 @@ pub fn generate_in(
     let pixels: Vec<u32> = rect.pixels(camera.width).collect();
     let rays = primary_rays_of(&camera, spp, seed, &pixels);
     let weight = 1.0 / spp as f32;
+    // The emitted light from the gather points' hits, or from samples of its own.
+    let own_emission = scene.camera.emission_spp > spp;
     const BATCH: usize = 256;
     // Per batch of rays: its gather points and the (pixel, emitted radiance) it saw.
     type Batch = (Vec<GatherPoint>, Vec<(u32, Vec3)>);
@@ -145,7 +154,7 @@ pub fn generate_in(
                 let wo = -ray.dir;
                 let material = scene.material_of[hit.prim as usize];
                 let m = &scene.materials[material as usize];
-                if m.is_emitter() && n.dot(wo) > 0.0 {
+                if !own_emission && m.is_emitter() && n.dot(wo) > 0.0 {
                     emitted.push((*pixel, m.ke * weight));
                 }
                 let p = surface_point(&scene.triangle(hit.prim), hit.u, hit.v);
@@ -175,7 +184,103 @@ pub fn generate_in(
             out.emitted[pixel as usize] += e;
         }
     }
+    if own_emission {
+        let samples = scene.camera.emission_spp;
+        let seen = emitter_pixels(scene, &camera, rect);
+        for (pixel, e) in emission(scene, tracer, &camera, samples, seed, &seen) {
+            out.emitted[pixel as usize] = e;
+        }
+        out.primary_rays += seen.len() as u64 * samples as u64;
+    }
     out
+}
+
+/// The pixels of `rect` (indices `y · width + x`, in order) whose camera rays can reach the
+/// front of an emitter triangle: those under the screen-space box of each front-facing one,
+/// grown by a pixel for rounding, or all of `rect` when one reaches onto or behind the eye's
+/// plane. A pixel left out sees no emitter, so its emitted light is exactly zero.
+fn emitter_pixels(scene: &Scene, camera: &Camera, rect: Rect) -> Vec<u32> {
+    let w = camera.width;
+    let mut seen = vec![false; rect.width as usize * rect.height as usize];
+    let (x_end, y_end) = ((rect.x + rect.width) as i64, (rect.y + rect.height) as i64);
+    for &t in &scene.emitters {
+        let [a, b, c] = scene.triangle(t);
+        // The eye sees a planar triangle's front from every point of it or from none.
+        if scene.normal(t).dot(camera.position - a) <= 0.0 {
+            continue;
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (rect.x as i64, rect.y as i64, x_end, y_end);
+        if let [Some(p), Some(q), Some(r)] = [a, b, c].map(|v| camera.project(v)) {
+            // Float-to-int casts saturate, so a corner near the eye's plane is fine.
+            let (xs, ys) = ([p.0, q.0, r.0], [p.1, q.1, r.1]);
+            let lo = |v: [f32; 3]| (v[0].min(v[1]).min(v[2]).floor() as i64).saturating_sub(1);
+            let hi = |v: [f32; 3]| (v[0].max(v[1]).max(v[2]).floor() as i64).saturating_add(2);
+            (x0, y0) = (x0.max(lo(xs)), y0.max(lo(ys)));
+            (x1, y1) = (x1.min(hi(xs)), y1.min(hi(ys)));
+        }
+        for y in y0..y1.max(y0) {
+            let row = (y - rect.y as i64) as usize * rect.width as usize;
+            for x in x0..x1.max(x0) {
+                seen[row + (x - rect.x as i64) as usize] = true;
+            }
+        }
+    }
+    rect.pixels(w)
+        .zip(&seen)
+        .filter(|&(_, &s)| s)
+        .map(|(p, _)| p)
+        .collect()
+}
+
+/// The emitted light the camera sees directly in each of `pixels`, from `samples` stratified
+/// camera samples of each on the [`Domain::Emission`] streams (weighted, as
+/// [`GatherPoints::emitted`]), in the order of `pixels`.
+fn emission(
+    scene: &Scene,
+    tracer: &dyn Tracer,
+    camera: &Camera,
+    samples: u32,
+    seed: u64,
+    pixels: &[u32],
+) -> Vec<(u32, Vec3)> {
+    let weight = 1.0 / samples as f32;
+    // About 256 rays a batch, whole pixels.
+    let per_batch = (256 / samples as usize).max(1);
+    pixels
+        .par_chunks(per_batch)
+        .flat_map_iter(|chunk| {
+            let rays: Vec<Ray> = chunk
+                .iter()
+                .flat_map(|&pixel| {
+                    let mut rng = Rng::new(seed, Domain::Emission, pixel as u64);
+                    let (x, y) = (pixel % camera.width, pixel / camera.width);
+                    sample_offsets(samples, &mut rng)
+                        .into_iter()
+                        .map(move |(sx, sy)| camera.ray(x, y, sx, sy))
+                })
+                .collect();
+            let mut hits = vec![Hit::MISS; rays.len()];
+            tracer.intersect(&rays, &mut hits);
+            let per_pixel: Vec<(u32, Vec3)> = chunk
+                .iter()
+                .zip(
+                    rays.chunks(samples as usize)
+                        .zip(hits.chunks(samples as usize)),
+                )
+                .map(|(&pixel, (rays, hits))| {
+                    let mut e = Vec3::ZERO;
+                    for (ray, hit) in rays.iter().zip(hits).filter(|(_, h)| h.is_hit()) {
+                        let m = &scene.materials[scene.material_of[hit.prim as usize] as usize];
+                        if m.is_emitter() && scene.normal(hit.prim).dot(-ray.dir) > 0.0 {
+                            e += m.ke * weight;
+                        }
+                    }
+                    (pixel, e)
+                })
+                .collect();
+            per_pixel
+        })
+        .collect()
 }
 
 /// Rays per side of the grid [`view_bounds`] probes the view with.
@@ -262,5 +367,121 @@ pub(crate) mod tests {
                 assert!(cells.iter().all(|&c| c == 1), "{spp} cells: {cells:?}");
             }
         }
+    }
+
+    /// A shipped scene at `size`² pixels with `emission_spp`, and its BVH.
+    fn shipped(rel: &str, size: u32, emission_spp: u32) -> (Scene, Box<dyn Tracer>) {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(rel);
+        let mut scene = crate::scene::load(&path).unwrap();
+        scene.camera.width = size;
+        scene.camera.height = size;
+        scene.camera.emission_spp = emission_spp;
+        let tracer = crate::accel::build(crate::accel::Backend::Bvh, &scene).unwrap();
+        (scene, tracer)
+    }
+
+    fn frame(scene: &Scene) -> Rect {
+        Rect {
+            x: 0,
+            y: 0,
+            width: scene.camera.width,
+            height: scene.camera.height,
+        }
+    }
+
+    #[test]
+    fn pixels_left_out_see_no_emitter() {
+        for (rel, size) in [
+            ("cornell-box/cornell-box.toml", 48),
+            ("stress/many-lights.toml", 64),
+        ] {
+            let (scene, tracer) = shipped(rel, size, 16);
+            let camera = Camera::new(&scene.camera);
+            let all: Vec<u32> = frame(&scene).pixels(size).collect();
+            let seen = emitter_pixels(&scene, &camera, frame(&scene));
+            // Every pixel sampled: those outside the boxes must all be black.
+            let lit: Vec<u32> = emission(&scene, tracer.as_ref(), &camera, 16, 1, &all)
+                .into_iter()
+                .filter(|(_, e)| *e != Vec3::ZERO)
+                .map(|(p, _)| p)
+                .collect();
+            assert!(!lit.is_empty(), "{rel}: an emitter in view");
+            assert!(
+                lit.iter().all(|p| seen.binary_search(p).is_ok()),
+                "{rel}: a pixel outside the emitters' boxes sees one"
+            );
+            // The boxes are tight enough to be worth it.
+            assert!(
+                seen.len() < all.len() / 4,
+                "{rel}: {} of {}",
+                seen.len(),
+                all.len()
+            );
+            assert!(seen.len() >= lit.len());
+        }
+    }
+
+    #[test]
+    fn an_emitter_across_the_eyes_plane_marks_every_pixel() {
+        // The eye just under the Cornell box's light, looking along it: the light's quad has
+        // corners behind the eye and in front of it, its front facing the eye.
+        let (mut scene, tracer) = shipped("cornell-box/cornell-box.toml", 16, 16);
+        scene.camera.position = Vec3::new(278.0, 540.0, 279.5);
+        scene.camera.target = Vec3::new(278.0, 540.0, 0.0);
+        scene.camera.fov_y_deg = 90.0;
+        let camera = Camera::new(&scene.camera);
+        let seen = emitter_pixels(&scene, &camera, frame(&scene));
+        assert_eq!(seen.len(), 256, "every pixel");
+        let e = emission(&scene, tracer.as_ref(), &camera, 4, 1, &seen);
+        assert!(e.iter().any(|(_, e)| *e != Vec3::ZERO), "the light is seen");
+    }
+
+    #[test]
+    fn own_emission_samples_estimate_the_same_light() {
+        let (own, tracer) = shipped("cornell-box/cornell-box.toml", 32, 256);
+        let mut plain = own.clone();
+        plain.camera.emission_spp = 1;
+        let a = generate(&own, tracer.as_ref(), 1, 1);
+        let b = generate(&plain, tracer.as_ref(), 1, 1);
+        // The gather points are the same; only the emitted light has its own samples.
+        assert_eq!(a.points, b.points);
+        assert!(a.primary_rays > b.primary_rays);
+        // 256 samples a pixel against 1024 gather points' own hits: the same light.
+        let c = generate(&plain, tracer.as_ref(), 1024, 1);
+        let total = |g: &GatherPoints| g.emitted.iter().map(|e| e.x as f64).sum::<f64>();
+        assert!(total(&c) > 0.0);
+        let rel = (total(&a) - total(&c)).abs() / total(&c);
+        assert!(rel < 1e-2, "total emitted light differs by {rel}");
+        let worst = a
+            .emitted
+            .iter()
+            .zip(&c.emitted)
+            .map(|(x, y)| (*x - *y).abs().max_element())
+            .fold(0.0f32, f32::max);
+        let ke = own
+            .materials
+            .iter()
+            .map(|m| m.ke.max_element())
+            .fold(0.0, f32::max);
+        assert!(worst < 0.03 * ke, "a pixel differs by {worst} (Ke {ke})");
+        // At one gather point a pixel the centre alone decides: far off at the edges.
+        let worst_plain = b
+            .emitted
+            .iter()
+            .zip(&c.emitted)
+            .map(|(x, y)| (*x - *y).abs().max_element())
+            .fold(0.0f32, f32::max);
+        assert!(worst_plain > 0.2 * ke, "{worst_plain}");
+        // No more samples than the gather points: their own hits, as without the setting.
+        let mut four = own.clone();
+        four.camera.emission_spp = 4;
+        let d = generate(&four, tracer.as_ref(), 4, 1);
+        let e = generate(&plain, tracer.as_ref(), 4, 1);
+        assert_eq!(
+            (d.points, d.emitted, d.primary_rays),
+            (e.points, e.emitted, e.primary_rays)
+        );
     }
 }

@@ -310,6 +310,7 @@ impl RenderStats {
             width: scene.camera.width,
             height: scene.camera.height,
             spp: settings.spp,
+            emission_spp: scene.camera.emission_spp,
             gather_points: frame.gather_points,
             triangles: scene.triangles.len(),
             vpls: vpls.vpls.len(),

@@ -23,6 +23,9 @@ pub enum Domain {
     Method = 6,
     /// The seed of a grid tile's streams ([`crate::tiles::tile_seed`]).
     Tile = 7,
+    /// Sub-pixel positions of the emitted light's own camera samples
+    /// ([`crate::scene::CameraSettings::emission_spp`]).
+    Emission = 8,
 }
 
 /// A PCG32 stream.

@@ -95,7 +95,7 @@ pub fn timed<T>(seconds: &mut f64, f: impl FnOnce() -> T) -> T {
 /// Rays traced, per category.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct RayCounts {
-    /// Camera rays.
+    /// Camera rays (the emitted light's own samples included).
     pub primary: u64,
     /// Rays between light-path vertices (VPL generation).
     pub vpl_path: u64,
@@ -136,6 +136,9 @@ pub struct RenderStats {
     pub height: u32,
     /// Samples per pixel.
     pub spp: u32,
+    /// Camera samples per pixel of the emitted light seen directly (the scene's
+    /// `camera.emission_spp`; at most `spp` means the gather points' own).
+    pub emission_spp: u32,
     /// Gather points (primary rays that hit something).
     pub gather_points: usize,
     /// Scene triangles.

@@ -241,7 +241,7 @@ pub struct PartInfo {
     /// SHA-256 of the scene file and its meshes ([`scene_sha256`]).
     pub scene_sha256: String,
     /// Every setting that changes pixels (method, its parameters, spp, seed, resolution,
-    /// VPLs, depth, tile size, back end).
+    /// VPLs, depth, d_min, the emitted light's samples, tile size, back end).
     pub settings: serde_json::Value,
     /// The grid.
     pub grid: Grid,
@@ -267,6 +267,7 @@ pub fn pixel_settings(
         "vpls": scene.vpl.count,
         "max_depth": scene.vpl.max_depth,
         "clamp_distance": scene.vpl.clamp_distance,
+        "emission_spp": scene.camera.emission_spp,
         "tile_size": settings.tile_size,
         "backend": backend.name(),
         "cuts": settings.cuts,

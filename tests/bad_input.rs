@@ -221,6 +221,46 @@ fn bad_clamp_distances() {
 }
 
 #[test]
+fn bad_emission_spps() {
+    let s = quad_scene("emission-cli", "");
+    for bad in ["0", "1025", "-4", "x"] {
+        let flag = format!("--emission-spp={bad}");
+        let (code, err) = cli_render(&s, &[&flag]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains("--emission-spp"), "{bad}: {err}");
+        assert!(!s.with_file_name("out.exr").exists(), "{bad}");
+    }
+    let mut scene = scene::load(&s).unwrap();
+    let e = SceneOverrides {
+        emission_spp: Some(0),
+        ..Default::default()
+    }
+    .apply(&mut scene)
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("the emitted light's samples per pixel must be in"),
+        "{e}"
+    );
+    // In the scene file: a clear error naming the key, and nothing written.
+    let text = std::fs::read_to_string(&s).unwrap();
+    let bad = s.with_file_name("bad-emission.toml");
+    std::fs::write(
+        &bad,
+        text.replace("[camera]\n", "[camera]\nemission_spp = 0\n"),
+    )
+    .unwrap();
+    assert!(
+        load_err(&bad).contains("emission_spp must be in"),
+        "{}",
+        load_err(&bad)
+    );
+    let (code, err) = cli_render(&bad, &[]);
+    assert_ne!(code, 0);
+    assert!(err.contains("emission_spp"), "{err}");
+}
+
+#[test]
 fn camera_seeing_nothing_warns_and_writes_black() {
     // The camera looks away from the quad.
     let cam = CAMERA.replace("target = [0.5, 0.5, 0]", "target = [0.5, 0.5, 6]");

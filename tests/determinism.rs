@@ -15,8 +15,11 @@ fn same_image_at_one_and_two_threads() {
     .apply(&mut scene)
     .unwrap();
     for backend in common::backends() {
-        let tracer = common::tracer(backend, &scene);
-        for spp in [1, 4] {
+        // The last case has emission samples of its own (the light is in view).
+        for (spp, emission_spp) in [(1, 1), (4, 1), (1, 64)] {
+            let mut scene = scene.clone();
+            scene.camera.emission_spp = emission_spp;
+            let tracer = common::tracer(backend, &scene);
             let settings = RenderSettings {
                 spp,
                 ..common::brute()
@@ -33,7 +36,7 @@ fn same_image_at_one_and_two_threads() {
             for other in &images[1..] {
                 assert!(
                     common::bits(&images[0].image) == common::bits(&other.image),
-                    "{backend}, spp {spp}: images differ"
+                    "{backend}, spp {spp}, emission spp {emission_spp}: images differ"
                 );
                 assert_eq!(images[0].shadow_rays_per_pixel, other.shadow_rays_per_pixel);
             }

@@ -275,6 +275,12 @@ fn bad_shares_and_bad_parts_get_clear_errors() {
     // Another clamping distance, from the command line.
     let other_clamp = part("c.exr", "1/2", &["--clamp-distance", "6"]);
     merge(&[&p0, &other_clamp], "settings.clamp_distance is 6.0 there");
+    // Another count of the emitted light's samples.
+    let other_emission = part("e.exr", "1/2", &["--emission-spp", "16"]);
+    merge(
+        &[&p0, &other_emission],
+        "settings.emission_spp is 16 there and 1 here",
+    );
     // A part of another scene file (the same scene, one comment added).
     let copy = d.join("cornell-copy.toml");
     let text = std::fs::read_to_string(&sc).unwrap();

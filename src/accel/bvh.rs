@@ -266,6 +266,7 @@ mod tests {
             fov_y_deg: 30.0,
             width: 4,
             height: 4,
+            emission_spp: 1,
         };
         SceneBuilder::new("two-planes", camera)
             .mesh(Mesh {

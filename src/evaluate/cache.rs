@@ -10,8 +10,8 @@
 //! - every input file's name and SHA-256: the scene file, each mesh it names and each MTL file
 //!   an OBJ names with `mtllib`;
 //! - every setting that changes the image, as the render will see it: resolution, samples per
-//!   pixel, VPL count, light-path depth, seed and clamping distance (unset: derived from the
-//!   view, so from the files above).
+//!   pixel, VPL count, light-path depth, seed, clamping distance (unset: derived from the
+//!   view, so from the files above) and the emitted light's samples per pixel.
 //!
 //! Threads and the memory limit are left out: they do not change the pixels.
 
@@ -178,6 +178,7 @@ pub fn key(
             .map_or("derived".into(), |d| format!("{d:?}"))
     ));
     line(format!("seed {}", scene.seed));
+    line(format!("emission_spp {}", scene.camera.emission_spp));
     Ok(Key {
         hex: sha256(text.as_bytes()),
         text,

@@ -25,6 +25,8 @@
 //! max_depth = 4
 //! seed = 1
 //! clamp_distance = 20.0
+//! emission_spp = 256              # camera samples of the emitted light seen directly, for
+//!                                 # the references and every run (the scene's camera.emission_spp)
 //! spp = 1                         # gather points per pixel (default 1)
 //! exposure = 0.0                  # of the figure's PNGs, in stops (default 0)
 //! skip = ["md-lightcuts"]        # methods of the suite not run here (default none)
@@ -185,6 +187,7 @@ fn load_scene(entry: &SceneEntry, max_memory: u64) -> Result<Scene> {
         vpls: entry.vpls,
         max_depth: entry.max_depth,
         clamp_distance: entry.clamp_distance,
+        emission_spp: entry.emission_spp,
     }
     .apply(&mut scene)?;
     Ok(scene)

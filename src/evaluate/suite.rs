@@ -65,6 +65,8 @@ struct SceneFile {
     #[serde(default)]
     clamp_distance: Option<f32>,
     #[serde(default)]
+    emission_spp: Option<u32>,
+    #[serde(default)]
     exposure: Option<f32>,
     #[serde(default)]
     skip: Vec<String>,
@@ -98,6 +100,9 @@ pub struct SceneEntry {
     pub max_depth: Option<u32>,
     /// Clamping distance d_min [default: the scene file's, else derived from the view].
     pub clamp_distance: Option<f32>,
+    /// Camera samples per pixel of the emitted light seen directly, for the references and
+    /// every run [default: the scene file's].
+    pub emission_spp: Option<u32>,
     /// Exposure of the figure's images, in stops (default 0).
     pub exposure: f32,
     /// Methods of the suite not run on this scene (default none).
@@ -307,6 +312,14 @@ impl Suite {
                     "scene '{name}': clamp_distance must be positive, got {c}"
                 )));
             }
+            if let Some(n) = s.emission_spp
+                && !crate::scene::EMISSION_SPPS.contains(n as f64)
+            {
+                return Err(err(format!(
+                    "scene '{name}': emission_spp must be in {}, got {n}",
+                    crate::scene::EMISSION_SPPS
+                )));
+            }
             let exposure = s.exposure.unwrap_or(0.0);
             if !(exposure.is_finite() && exposure.abs() <= crate::config::MAX_EXPOSURE) {
                 return Err(err(format!(
@@ -331,6 +344,7 @@ impl Suite {
                 seed: s.seed,
                 max_depth: s.max_depth,
                 clamp_distance: s.clamp_distance,
+                emission_spp: s.emission_spp,
                 exposure,
                 skip,
             });

@@ -9,6 +9,8 @@
 //! up = [0, 1, 0]                  # default [0, 1, 0]
 //! fov = 39.3077                   # vertical, degrees
 //! resolution = [256, 256]         # width, height
+//! emission_spp = 1                # camera samples per pixel of the emitted light seen
+//!                                 # directly, where more than the gather points (default 1)
 //!
 //! [vpl]
 //! count = 10000                   # total VPLs (emitter + indirect), default 10000
@@ -73,6 +75,12 @@ struct CameraFile {
     up: Vec3,
     fov: f32,
     resolution: [u32; 2],
+    #[serde(default = "one")]
+    emission_spp: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 fn default_up() -> Vec3 {
@@ -157,6 +165,7 @@ pub fn load_limited(path: &Path, max_memory: u64) -> Result<Scene> {
         fov_y_deg: c.fov,
         width: c.resolution[0],
         height: c.resolution[1],
+        emission_spp: c.emission_spp,
     };
     if file.mesh.is_empty() {
         return Err(Error::scene(path, None, "the scene has no [[mesh]]"));

@@ -181,7 +181,17 @@ pub struct CameraSettings {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
+    /// Camera samples per pixel for the emitted light seen directly (in
+    /// [`EMISSION_SPPS`]; default 1). Where it is more than the render's gather points per
+    /// pixel, the pixels that can see an emitter take this many stratified samples of it, on
+    /// streams of their own, and the gather points add only reflected light; otherwise the
+    /// gather points' own hits give it. Either is an unbiased estimate of the pixel's
+    /// emission; more samples take out the aliasing of small bright emitters in view.
+    pub emission_spp: u32,
 }
+
+/// The allowed camera samples per pixel of the emitted light seen directly.
+pub const EMISSION_SPPS: Range = Range::closed(1.0, 1024.0);
 
 /// The longest light path allowed, in vertices.
 pub const MAX_DEPTH: u32 = 64;
@@ -635,6 +645,12 @@ fn check_camera(src: &Path, c: &CameraSettings) -> Result<()> {
         return err(format!(
             "resolution: width and height must be in {IMAGE_SIZES}, got {}×{}",
             c.width, c.height
+        ));
+    }
+    if !EMISSION_SPPS.contains(c.emission_spp as f64) {
+        return err(format!(
+            "emission_spp must be in {EMISSION_SPPS}, got {}",
+            c.emission_spp
         ));
     }
     Ok(())

@@ -577,6 +577,7 @@ mod tests {
                 fov_y_deg: 60.0,
                 width: 16,
                 height: 16,
+                emission_spp: 1,
             },
         )
         .mesh(Mesh {

@@ -420,6 +420,7 @@ mod tests {
                 fov_y_deg: 50.0,
                 width: 8,
                 height: 8,
+                emission_spp: 1,
             },
         )
         .mesh(Mesh {

@@ -15,6 +15,7 @@ pub fn scene() -> Scene {
         fov_y_deg: 45.0,
         width: 16,
         height: 16,
+        emission_spp: 1,
     };
     let floor = Mesh {
         source: "floor".into(),

@@ -553,6 +553,7 @@ mod tests {
             fov_y_deg: 30.0,
             width: 4,
             height: 4,
+            emission_spp: 1,
         };
         SceneBuilder::new("two-materials", camera)
             .mesh(Mesh {
