@@ -454,25 +454,26 @@ pub(crate) mod tests {
         assert!(total(&c) > 0.0);
         let rel = (total(&a) - total(&c)).abs() / total(&c);
         assert!(rel < 1e-2, "total emitted light differs by {rel}");
-        let worst = a
-            .emitted
-            .iter()
-            .zip(&c.emitted)
-            .map(|(x, y)| (*x - *y).abs().max_element())
-            .fold(0.0f32, f32::max);
+        // The largest difference of a pixel's emitted light from the 1024 hits'.
+        let worst = |g: &GatherPoints| {
+            g.emitted
+                .iter()
+                .zip(&c.emitted)
+                .map(|(x, y)| (*x - *y).abs().max_element())
+                .fold(0.0f32, f32::max)
+        };
         let ke = own
             .materials
             .iter()
             .map(|m| m.ke.max_element())
             .fold(0.0, f32::max);
-        assert!(worst < 0.03 * ke, "a pixel differs by {worst} (Ke {ke})");
+        assert!(
+            worst(&a) < 0.03 * ke,
+            "a pixel differs by {} (Ke {ke})",
+            worst(&a)
+        );
         // At one gather point a pixel the centre alone decides: far off at the edges.
-        let worst_plain = b
-            .emitted
-            .iter()
-            .zip(&c.emitted)
-            .map(|(x, y)| (*x - *y).abs().max_element())
-            .fold(0.0f32, f32::max);
+        let worst_plain = worst(&b);
         assert!(worst_plain > 0.2 * ke, "{worst_plain}");
         // No more samples than the gather points: their own hits, as without the setting.
         let mut four = own.clone();

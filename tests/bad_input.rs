@@ -182,16 +182,21 @@ fn zero_vpls() {
     assert!(e.to_string().contains("the VPL count must be in"), "{e}");
 }
 
+/// `render` of `scene` with `flag=value` exits 2 with a message naming the flag, for each of
+/// `values`, and writes no image.
+fn flag_refuses(scene: &Path, flag: &str, values: &[&str]) {
+    for bad in values {
+        let (code, err) = cli_render(scene, &[&format!("{flag}={bad}")]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains(flag), "{bad}: {err}");
+        assert!(!scene.with_file_name("out.exr").exists(), "{bad}");
+    }
+}
+
 #[test]
 fn bad_clamp_distances() {
     let s = quad_scene("clamp-cli", "");
-    for bad in ["-1", "nan", "inf", "x"] {
-        let flag = format!("--clamp-distance={bad}");
-        let (code, err) = cli_render(&s, &[&flag]);
-        assert_eq!(code, 2, "{bad}: {err}");
-        assert!(err.contains("--clamp-distance"), "{bad}: {err}");
-        assert!(!s.with_file_name("out.exr").exists(), "{bad}");
-    }
+    flag_refuses(&s, "--clamp-distance", &["-1", "nan", "inf", "x"]);
     let mut scene = scene::load(&s).unwrap();
     for bad in [-1.0, f32::NAN, f32::INFINITY] {
         let e = SceneOverrides {
@@ -223,13 +228,7 @@ fn bad_clamp_distances() {
 #[test]
 fn bad_emission_spps() {
     let s = quad_scene("emission-cli", "");
-    for bad in ["0", "1025", "-4", "x"] {
-        let flag = format!("--emission-spp={bad}");
-        let (code, err) = cli_render(&s, &[&flag]);
-        assert_eq!(code, 2, "{bad}: {err}");
-        assert!(err.contains("--emission-spp"), "{bad}: {err}");
-        assert!(!s.with_file_name("out.exr").exists(), "{bad}");
-    }
+    flag_refuses(&s, "--emission-spp", &["0", "1025", "-4", "x"]);
     let mut scene = scene::load(&s).unwrap();
     let e = SceneOverrides {
         emission_spp: Some(0),
