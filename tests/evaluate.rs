@@ -364,6 +364,9 @@ fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
         key_of(&path, "code", 1, Backend::Bvh, |s| {
             s.vpl.clamp_distance = Some(7.0)
         }),
+        key_of(&path, "code", 1, Backend::Bvh, |s| {
+            s.camera.emission_spp = 64
+        }),
     ];
     for k in &changed {
         assert_ne!(k.hex, base.hex, "{}", k.text);
@@ -452,9 +455,11 @@ fn toml_stems(folder: &str) -> Vec<String> {
 
 #[test]
 fn the_shipped_suites_load() {
-    // Every suite in suites/ loads, and the six the README documents are among them.
+    // Every suite in suites/ loads, and the seven the README documents are among them.
     let names = toml_stems("suites");
-    for name in ["default", "quick", "scale", "spp8", "stress", "truth"] {
+    for name in [
+        "default", "quick", "scale", "spp8", "stress", "truth", "emission",
+    ] {
         assert!(
             names.iter().any(|n| n == name),
             "suites/{name}.toml is missing"
@@ -471,6 +476,10 @@ fn the_shipped_suites_load() {
             );
         }
     }
+    // The emission suite gives every scene its emitted light's own samples.
+    let emission =
+        Suite::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/emission.toml")).unwrap();
+    assert!(emission.scenes.iter().all(|s| s.emission_spp == Some(256)));
     // The stress suite runs every method on every stress scene.
     let stress =
         Suite::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("suites/stress.toml")).unwrap();

@@ -491,6 +491,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("epsilon must be in (0, 1], got 7"), "{e}");
+        let e = parse("[[scene]]\npath = \"a.toml\"\nemission_spp = 0\n[[method]]\nname = \"lightcuts\"\nladder = [{}]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("scene 'a': emission_spp must be in [1, 1024], got 0"),
+            "{e}"
+        );
         // An optional method this build lacks is skipped with a note.
         let s = parse(
             "[[scene]]\npath = \"a.toml\"\nskip = [\"brute\", \"no-such\"]\n[[method]]\nname = \"lightcuts\"\nladder = [{}]\n[[method]]\nname = \"no-such\"\noptional = true\nladder = [{ budget = 300 }]\n",
