@@ -209,15 +209,16 @@ fn emitter_pixels(scene: &Scene, camera: &Camera, rect: Rect) -> Vec<u32> {
         if scene.normal(t).dot(camera.position - a) <= 0.0 {
             continue;
         }
-        let (mut x0, mut y0, mut x1, mut y1) = (rect.x as i64, rect.y as i64, x_end, y_end);
-        if let [Some(p), Some(q), Some(r)] = [a, b, c].map(|v| camera.project(v)) {
-            // Float-to-int casts saturate, so a corner near the eye's plane is fine.
-            let (xs, ys) = ([p.0, q.0, r.0], [p.1, q.1, r.1]);
-            let lo = |v: [f32; 3]| (v[0].min(v[1]).min(v[2]).floor() as i64).saturating_sub(1);
-            let hi = |v: [f32; 3]| (v[0].max(v[1]).max(v[2]).floor() as i64).saturating_add(2);
-            (x0, y0) = (x0.max(lo(xs)), y0.max(lo(ys)));
-            (x1, y1) = (x1.min(hi(xs)), y1.min(hi(ys)));
-        }
+        let [Some(p), Some(q), Some(r)] = [a, b, c].map(|v| camera.project(v)) else {
+            // A corner on or behind the eye's plane: its box is unbounded.
+            return rect.pixels(w).collect();
+        };
+        // Float-to-int casts saturate, so a corner near the eye's plane is fine.
+        let (xs, ys) = ([p.0, q.0, r.0], [p.1, q.1, r.1]);
+        let lo = |v: [f32; 3]| (v[0].min(v[1]).min(v[2]).floor() as i64).saturating_sub(1);
+        let hi = |v: [f32; 3]| (v[0].max(v[1]).max(v[2]).floor() as i64).saturating_add(2);
+        let (x0, y0) = (lo(xs).max(rect.x as i64), lo(ys).max(rect.y as i64));
+        let (x1, y1) = (hi(xs).min(x_end), hi(ys).min(y_end));
         for y in y0..y1.max(y0) {
             let row = (y - rect.y as i64) as usize * rect.width as usize;
             for x in x0..x1.max(x0) {
