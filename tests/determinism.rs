@@ -15,11 +15,12 @@ fn same_image_at_one_and_two_threads() {
     .apply(&mut scene)
     .unwrap();
     for backend in common::backends() {
+        // The geometry's tracer serves every case.
+        let tracer = common::tracer(backend, &scene);
         // The last case has emission samples of its own (the light is in view).
         for (spp, emission_spp) in [(1, 1), (4, 1), (1, 64)] {
             let mut scene = scene.clone();
             scene.camera.emission_spp = emission_spp;
-            let tracer = common::tracer(backend, &scene);
             let settings = RenderSettings {
                 spp,
                 ..common::brute()
