@@ -325,6 +325,8 @@ pub fn members(
     let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
+    // A point's own U of the top columns, kept for its own sum below.
+    let mut top_u = [Vec3::ZERO; PROBE_COLUMNS];
     for p in points {
         let column = |j: u32| &matrix.columns[j as usize];
         let own_luminance = |j: u32| luminance(p.unshadowed(column(j), d_min2)) as f64;
@@ -333,27 +335,37 @@ pub fn members(
             out.push(Member::Apart);
             continue;
         }
-        let top_own: f64 = top.iter().map(|&(_, j, v, _)| own_luminance(j) * v).sum();
+        for (u, &(_, j, _, _)) in top_u.iter_mut().zip(top) {
+            *u = p.unshadowed(column(j), d_min2);
+        }
+        let top_own: f64 = top_u
+            .iter()
+            .zip(top)
+            .map(|(&u, &(_, _, v, _))| luminance(u) as f64 * v)
+            .sum();
         let differ = (top_own - top_row).abs();
         if differ > APART_U as f64 * top_row {
             out.push(Member::Apart);
             continue;
         }
-        let grazing_own: f64 = grazing
-            .iter()
-            .map(|&(_, j, v, _)| own_luminance(j) * v)
-            .sum();
-        if differ <= OWN_SHARE as f64 * top_row
-            && (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance
-        {
-            out.push(Member::Row);
-            continue;
+        // The grazing columns are read only where the top ones leave the point with its row.
+        if differ <= OWN_SHARE as f64 * top_row {
+            let grazing_own: f64 = grazing
+                .iter()
+                .map(|&(_, j, v, _)| own_luminance(j) * v)
+                .sum();
+            if (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance {
+                out.push(Member::Row);
+                continue;
+            }
         }
         let mut sum = DVec3::ZERO;
-        // `lit` is `top` and then the rest.
-        for &(c, j, v, rgb) in lit.iter() {
+        // `lit` is `top` and then the rest; the top ones' own U is found above.
+        for (k, &(c, j, v, rgb)) in lit.iter().enumerate() {
             let u = if c < small && !near[j as usize] {
                 rgb
+            } else if k < probes {
+                top_u[k]
             } else {
                 p.unshadowed(column(j), d_min2)
             };
