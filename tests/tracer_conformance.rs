@@ -210,25 +210,28 @@ fn the_interval_is_open_at_tnear_and_closed_at_tfar() {
         );
         assert_eq!(intersect1(tracer, at(after, 10.0)), Hit::MISS);
 
-        // The end points themselves: the hit at exactly t = 3 is in (0, 3] but not in (3, 10].
-        assert!(occluded1(tracer, at(0.0, 3.0)), "a hit at t = tfar counts");
-        assert_eq!(intersect1(tracer, at(0.0, 3.0)).prim, 1);
+        // The end points themselves, at the distance the back end computes (Embree's may be
+        // a float or so off the exact 3: on an AMD EPYC with AVX2, Embree 3.13.5 gives 3 one
+        // float short; the BVH gives 3): that hit is in (0, t] but not in (t, 10].
+        let t = hit.t;
+        assert!(occluded1(tracer, at(0.0, t)), "a hit at t = tfar counts");
+        assert_eq!(intersect1(tracer, at(0.0, t)).prim, 1);
         assert!(
-            !occluded1(tracer, at(3.0, 10.0)),
+            !occluded1(tracer, at(t, 10.0)),
             "a hit at t = tnear does not"
         );
-        assert_eq!(intersect1(tracer, at(3.0, 10.0)), Hit::MISS);
+        assert_eq!(intersect1(tracer, at(t, 10.0)), Hit::MISS);
         // One float either side of the end points.
         assert!(
-            !occluded1(tracer, at(0.0, 3f32.next_down())),
+            !occluded1(tracer, at(0.0, t.next_down())),
             "tfar one float short"
         );
         assert!(
-            occluded1(tracer, at(3f32.next_down(), 10.0)),
+            occluded1(tracer, at(t.next_down(), 10.0)),
             "tnear one float short"
         );
         assert!(
-            !occluded1(tracer, at(3f32.next_up(), 10.0)),
+            !occluded1(tracer, at(t.next_up(), 10.0)),
             "tnear one float past"
         );
     }

@@ -16,7 +16,8 @@
 //!
 //! Rays are traced over `(tnear, tfar]`, as [`Ray`] specifies: Embree's fast triangle test is
 //! open at `tnear`, but its robust one (which `RTC_SCENE_FLAG_ROBUST` selects) is closed there
-//! (measured on Embree 3.13.5 and 4.3.3), so the tracer measures which one it got when it is
+//! (measured on Embree 3.13.5 and 4.3.3), so the tracer measures which one it got, at the
+//! distance Embree itself computes (which may be a float off the exact one), when it is
 //! built and, if need be, hands Embree the next float above `tnear` (see `Tnear`). `u`/`v` are Embree's barycentric weights of
 //! a triangle's second and third vertex, as [`Hit`] specifies.
 #![allow(unsafe_code)]
@@ -152,10 +153,12 @@ impl EmbreeTracer {
         Ok(tracer)
     }
 
-    /// Whether this Embree counts a hit at exactly `t = tnear`: trace a ray that starts exactly
-    /// on a triangle of a throw-away scene. The geometry is chosen so that Embree computes the
-    /// hit distance exactly (small integers, power-of-two denominators) with either of its
-    /// triangle tests.
+    /// Whether this Embree counts a hit at exactly `t = tnear`: find the distance Embree
+    /// computes to a triangle of a throw-away scene, then trace a ray that starts exactly
+    /// there. Embree's distance need not be the exact one (on an AMD EPYC with AVX2 and no
+    /// AVX-512, Embree 3.13.5 put this triangle at 2 one float short: its division is a
+    /// reciprocal estimate refined once), so the probe starts at the distance Embree computes,
+    /// not at the exact one.
     fn measure_tnear(device: &Arc<device::Device>) -> Result<Tnear> {
         let positions = [
             Vec3::new(-1.0, -1.0, 0.0),
@@ -167,16 +170,20 @@ impl EmbreeTracer {
             tnear: Tnear::AsIs,
         };
         let origin = Vec3::new(0.5, -0.5, 2.0);
-        let at_tnear = Ray::new(origin, Vec3::NEG_Z, 2.0, 4.0);
+        let mut hit = [Hit::MISS];
         let reaches = Ray::new(origin, Vec3::NEG_Z, 0.0, 4.0);
-        let mut occluded = [false; 2];
-        probe.occluded_with(&[at_tnear, reaches], &mut occluded, Coherence::Incoherent);
+        probe.intersect_with(&[reaches], &mut hit, Coherence::Incoherent);
         device.check("the tnear probe")?;
-        if !occluded[1] {
-            return Err(Error::Embree(
-                "the tnear probe ray missed its triangle: Embree traces wrongly".into(),
-            ));
+        if hit[0].prim == Hit::NONE || !(hit[0].t > 0.0 && hit[0].t < 4.0) {
+            return Err(Error::Embree(format!(
+                "the tnear probe ray missed its triangle (got {:?}): Embree traces wrongly",
+                hit[0]
+            )));
         }
+        let at_tnear = Ray::new(origin, Vec3::NEG_Z, hit[0].t, 4.0);
+        let mut occluded = [false];
+        probe.occluded_with(&[at_tnear], &mut occluded, Coherence::Incoherent);
+        device.check("the tnear probe")?;
         Ok(if occluded[0] {
             Tnear::NextUp
         } else {
