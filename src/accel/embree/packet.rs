@@ -135,18 +135,26 @@ impl OccludedQuery {
         Self { context, args }
     }
 
-    /// One `rtcOccluded16` call, with FTZ/DAZ set.
+    /// One `rtcOccluded16` call on `packet.ray`, with FTZ/DAZ set.
+    ///
+    /// The packet is a whole `RTCRayHit16` although only its ray is traced: on CPUs without
+    /// AVX-512, Embree 4.3.3's `rtcOccluded16` runs each lane as a single ray and copies the
+    /// lane in and out as a ray *and hit*, reading and writing up to 0x540 bytes from the
+    /// packet's start where an `RTCRay16` has 0x300 (seen in its disassembly on an AMD EPYC
+    /// with AVX2: a bare `RTCRay16` at the end of a heap block made `rtcOccluded16` fault in
+    /// `tests/embree_layer.rs`). The hit part gives those accesses memory of their own.
     pub(super) fn trace(
         &mut self,
         scene: sys::RTCScene,
         valid: &Valid16,
-        packet: &mut sys::RTCRay16,
+        packet: &mut sys::RTCRayHit16,
     ) {
         self.args.context = &mut self.context;
         let args: *mut sys::RTCOccludedArguments = &mut self.args;
-        let (valid, packet): (*const i32, *mut sys::RTCRay16) = (valid.0.as_ptr(), packet);
+        let (valid, packet): (*const i32, *mut sys::RTCRay16) = (valid.0.as_ptr(), &mut packet.ray);
         with_denormals_flushed(|| {
-            // SAFETY: as in `IntersectQuery::trace`, for an occlusion packet.
+            // SAFETY: as in `IntersectQuery::trace`, for an occlusion packet; `packet` points
+            // at the ray of a whole `RTCRayHit16`, so the lane copies above stay inside it.
             unsafe { sys::rtcOccluded16(valid, scene, packet, args) };
         });
     }
@@ -183,12 +191,13 @@ pub(super) fn occluded(
 ) {
     let mut query = OccludedQuery::new(coherence);
     let mut valid = Valid16::default();
-    let mut packet = sys::RTCRay16::default();
+    // A whole ray-and-hit packet: see `OccludedQuery::trace`.
+    let mut packet = sys::RTCRayHit16::default();
     for (rays, occluded) in rays.chunks(CHUNK).zip(occluded.chunks_mut(CHUNK)) {
-        load_rays(&mut packet, &mut valid, rays, tnear);
+        load_rays(&mut packet.ray, &mut valid, rays, tnear);
         query.trace(scene, &valid, &mut packet);
         for (lane, o) in occluded.iter_mut().enumerate() {
-            *o = is_occluded(&packet, lane);
+            *o = is_occluded(&packet.ray, lane);
         }
     }
 }

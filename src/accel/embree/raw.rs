@@ -29,7 +29,8 @@ pub struct RawShadowBatch {
     #[cfg(embree3)]
     rays: RefCell<Vec<sys::RTCRay>>,
     #[cfg(embree4)]
-    packets: RefCell<Vec<(sys::RTCRay16, imp::Valid16)>>,
+    /// Whole ray-and-hit packets, of which only the rays are traced (see `OccludedQuery::trace`).
+    packets: RefCell<Vec<(sys::RTCRayHit16, imp::Valid16)>>,
 }
 
 /// Closest-hit (primary) rays prepared for bare `rtcIntersect1M` (Embree 3) or `rtcIntersect16`
@@ -62,8 +63,8 @@ impl RawShadowBatch {
             packets: RefCell::new(
                 rays.chunks(imp::CHUNK)
                     .map(|c| {
-                        let mut packet = (sys::RTCRay16::default(), imp::Valid16::default());
-                        imp::load_rays(&mut packet.0, &mut packet.1, c, Tnear::AsIs);
+                        let mut packet = (sys::RTCRayHit16::default(), imp::Valid16::default());
+                        imp::load_rays(&mut packet.0.ray, &mut packet.1, c, Tnear::AsIs);
                         packet
                     })
                     .collect(),
@@ -105,10 +106,10 @@ impl RawShadowBatch {
             let mut packets = self.packets.borrow_mut();
             let mut query = imp::OccludedQuery::new(Coherence::Incoherent);
             for ((packet, valid), tfar) in packets.iter_mut().zip(self.tfar.chunks(imp::CHUNK)) {
-                packet.tfar[..tfar.len()].copy_from_slice(tfar);
+                packet.ray.tfar[..tfar.len()].copy_from_slice(tfar);
                 query.trace(scene, valid, packet);
                 count += (0..tfar.len())
-                    .filter(|&l| imp::is_occluded(packet, l))
+                    .filter(|&l| imp::is_occluded(&packet.ray, l))
                     .count();
             }
         }
