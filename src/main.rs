@@ -155,6 +155,14 @@ struct EvaluateArgs {
     threads: Option<usize>,
     #[arg(long, value_parser = memory::parse_size, help = max_memory_help())]
     max_memory: Option<u64>,
+    /// Timed renders per run, 1 to 100 [default: the suite file's `repeats`, else 1]. A run's
+    /// times are those of its median render; a scene's runs are rendered in turn, all once,
+    /// then again in reverse order, and so on, so that a drift of the host's speed reaches
+    /// every method alike; every repeat must give the first render's image and rays per pixel
+    /// (else the run fails: not deterministic). Runs of a resumed evaluation with fewer
+    /// repeats are run again.
+    #[arg(long)]
+    repeats: Option<usize>,
     /// Hide the progress bar and the line per run.
     #[arg(long, short)]
     quiet: bool,
@@ -629,6 +637,7 @@ fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
         backend: args.backend,
         progress: !args.quiet,
         max_memory: args.max_memory.unwrap_or_else(memory::default_limit),
+        repeats: args.repeats,
     };
     let pool = config::thread_pool(args.threads)?;
     let evaluation = pool.install(|| manylights::evaluate::run(&options))?;

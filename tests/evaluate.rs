@@ -29,6 +29,7 @@ fn options(suite: &Path, out: &Path) -> Options {
         backend: Backend::default_available(),
         progress: false,
         max_memory: manylights::memory::default_limit(),
+        repeats: None,
     }
 }
 
@@ -307,6 +308,89 @@ fn a_failing_scene_is_reported_and_the_rest_go_on() {
     assert!(html.contains("class=\"fail\""));
     let stability = std::fs::read_to_string(out.join("stability.md")).unwrap();
     assert!(stability.contains("**FAIL** run failed"), "{stability}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn repeats_time_every_run_several_times_and_a_resume_asks_for_as_many() {
+    let dir = temp_dir("repeats");
+    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell-box/cornell-box.toml");
+    let write_suite = |repeats: i64| {
+        let suite = dir.join(format!("suite-{repeats}.toml"));
+        std::fs::write(
+            &suite,
+            format!(
+                "repeats = {repeats}\n[[scene]]\npath = {:?}\nresolution = [16, 16]\nvpls = 300\n\
+                 [[method]]\nname = \"lightcuts\"\nladder = [{{ epsilon = 0.05 }}, {{}}]\n\
+                 [[method]]\nname = \"sampling-recovery\"\nladder = [{{}}]\n",
+                cornell.to_str().unwrap()
+            ),
+        )
+        .unwrap();
+        suite
+    };
+    let out = dir.join("out");
+    let suite = write_suite(2);
+    let e = evaluate::run(&options(&suite, &out)).unwrap();
+    assert_eq!(e.runs.len(), 3);
+    for r in &e.runs {
+        assert!(r.ok(), "{r:?}");
+        // Of two renders the median is the quicker.
+        assert_eq!((r.repeats, r.seconds), (2, r.seconds_min), "{r:?}");
+        assert!(
+            r.seconds_min > 0.0 && r.seconds_min <= r.seconds_max,
+            "{r:?}"
+        );
+        assert!(
+            (r.method_seconds + r.tree_seconds - r.seconds).abs() < 1e-9,
+            "{r:?}"
+        );
+    }
+    assert!(
+        e.notes
+            .iter()
+            .any(|n| n.contains("median of its 2 renders")),
+        "{:?}",
+        e.notes
+    );
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .contains(",repeats,seconds_min,seconds_max,")
+    );
+    // More repeats than the runs have: every run again; as many or fewer: none.
+    let more = Options {
+        repeats: Some(3),
+        ..options(&suite, &out)
+    };
+    let e3 = evaluate::run(&more).unwrap();
+    for r in &e3.runs {
+        assert!(r.ok(), "{r:?}");
+        assert_eq!(r.repeats, 3, "{r:?}");
+        assert!(
+            r.seconds_min <= r.seconds && r.seconds <= r.seconds_max,
+            "{r:?}"
+        );
+    }
+    // The same images: the errors are the first render's.
+    for (a, b) in e.runs.iter().zip(&e3.runs) {
+        assert_eq!(a.relmse_brute, b.relmse_brute);
+    }
+    let again = evaluate::run(&options(&suite, &out)).unwrap();
+    assert_eq!(again.runs, e3.runs);
+    // Impossible counts are errors, from the suite file and from the option alike.
+    let zero = Options {
+        repeats: Some(0),
+        ..options(&suite, &out)
+    };
+    let err = evaluate::run(&zero).unwrap_err().to_string();
+    assert!(err.contains("--repeats must be 1 to 100, got 0"), "{err}");
+    let err = Suite::load(&write_suite(0)).unwrap_err().to_string();
+    assert!(err.contains("repeats must be 1 to 100, got 0"), "{err}");
+    let err = Suite::load(&write_suite(101)).unwrap_err().to_string();
+    assert!(err.contains("got 101"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

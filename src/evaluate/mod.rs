@@ -11,6 +11,8 @@
 //! truth_targets = [1e-2, 3e-3]    # relative MSE against the path-traced truth (defaults)
 //! figure_target = 3e-6            # the figure shows each method nearest to this error
 //!                                 # (against brute force); default: the middle target
+//! repeats = 3                     # timed renders per run, 1 to 100 (default 1; `--repeats`
+//!                                 # overrides it): a run's times are its median render's
 //!
 //! [truth]                         # the path-traced truth: the `path` method at high spp
 //! spp = 1024                      # default 1024 (at most 1024)
@@ -61,11 +63,21 @@
 //! user waits for) the charts and tables add its gather points and VPLs. Its rays per pixel
 //! include matrix-building rays. See [`runs::Run`] for every column.
 //!
+//! With `repeats` above 1 every run of a scene that rendered is rendered again for its time,
+//! in turn with the scene's other runs: all of them once, then again in reverse order, then
+//! forward, and so on, so that a drift of the host's speed within the scene's runs reaches
+//! every method alike (one render after another of the same run would put the drift between
+//! methods). A run's times are those of its median render by method and light tree, with the
+//! least and the most (`seconds_min`, `seconds_max`); its image and errors are the first
+//! render's, and a repeat that gives another image or other rays per pixel fails the run (the
+//! renderer is deterministic).
+//!
 //! An interrupted evaluation resumes: the CSV is rewritten after every run, and a run whose
 //! scene, method, rung label and references' keys are already in it is not run again (a
-//! changed scene, setting or renderer changes the key, so such runs are redone). A failing
-//! run (an error, a panic, a non-finite pixel) is recorded as `failed: …` and the rest go
-//! on; it is not retried on resume (delete its row, or the CSV, to retry).
+//! changed scene, setting or renderer changes the key, so such runs are redone; so is a run
+//! with fewer repeats than asked). A failing run (an error, a panic, a non-finite pixel) is
+//! recorded as `failed: …` and the rest go on; it is not retried on resume (delete its row,
+//! or the CSV, to retry).
 //!
 //! # Outputs in the output folder
 //!
@@ -122,6 +134,8 @@ pub struct Options {
     pub progress: bool,
     /// The memory limit of every render.
     pub max_memory: u64,
+    /// Timed renders per run, overriding the suite file's `repeats` (`None`: the suite's).
+    pub repeats: Option<usize>,
 }
 
 /// A reference of one scene, as the report lists it.
@@ -289,12 +303,22 @@ pub fn run(options: &Options) -> Result<Evaluation> {
         Err(_) => HashMap::new(),
     };
 
+    let repeats = match options.repeats {
+        Some(r) if !(1..=suite::MAX_REPEATS).contains(&r) => {
+            return Err(Error::Param(format!(
+                "--repeats must be 1 to {}, got {r}",
+                suite::MAX_REPEATS
+            )));
+        }
+        Some(r) => r,
+        None => suite.repeats,
+    };
     let total: usize = suite
         .scenes
         .iter()
         .map(|s| {
             1 + usize::from(suite.truth_spp.is_some())
-                + suite.methods_of(s).map(|m| m.rungs.len()).sum::<usize>()
+                + repeats * suite.methods_of(s).map(|m| m.rungs.len()).sum::<usize>()
         })
         .sum();
     let bar = Progress::new(options.progress).bar(total as u64, "evaluate");
@@ -307,6 +331,13 @@ pub fn run(options: &Options) -> Result<Evaluation> {
         }
     };
     let mut notes = suite.notes.clone();
+    if repeats > 1 {
+        notes.push(format!(
+            "each run's times are those of the median of its {repeats} renders (by method and \
+             light tree); a scene's runs were rendered in turn, all of them once, then again in \
+             reverse order, and so on, so that a drift of the host's speed reaches them alike"
+        ));
+    }
     let mut references = Vec::new();
     let mut images: HashMap<String, SceneImages> = HashMap::new();
     let mut evaluation = Evaluation {
@@ -392,7 +423,7 @@ pub fn run(options: &Options) -> Result<Evaluation> {
                     run.status = format!("failed: {e}");
                     evaluation.runs.push(run);
                 }
-                bar.inc((usize::from(suite.truth_spp.is_some()) + rungs.len()) as u64);
+                bar.inc((usize::from(suite.truth_spp.is_some()) + repeats * rungs.len()) as u64);
                 evaluation.notes = notes.clone();
                 save(&evaluation)?;
                 continue;
@@ -444,34 +475,36 @@ pub fn run(options: &Options) -> Result<Evaluation> {
             Some(t) => cache::sha256(format!("{}\n{}", key.hex, t.info.key).as_bytes()),
         };
 
+        // The runs rendered (not resumed) and ok, for the repeats: their place in
+        // `evaluation.runs`, settings, first render's digest and every render's times.
+        let mut timed: Vec<(usize, RenderSettings, String, Vec<runs::Times>)> = Vec::new();
         for (m, r) in &rungs {
             let run = base(m, r, &runs_key);
             bar.set_message(format!("{} {} {}", entry.name, m.kind, r.index + 1));
-            if let Some(done) = previous.get(&run.resume_key()) {
+            if let Some(done) = previous
+                .get(&run.resume_key())
+                .filter(|done| done.repeats >= repeats || !done.ok())
+            {
                 evaluation.runs.push(done.clone());
-                bar.inc(1);
+                bar.inc(repeats as u64);
                 continue;
             }
-            let (mut run, rendered): (Run, Option<Rendered>) =
-                match ladder::settings(m.kind, r, entry.spp) {
-                    Err(e) => {
-                        let mut run = run;
-                        run.status = format!("failed: {e}");
-                        (run, None)
-                    }
-                    Ok(settings) => {
-                        runs::measure(run, &brute.image, truth.as_ref().map(|t| &t.image), || {
-                            render::render_scene(
-                                &scene,
-                                tracer.as_ref(),
-                                &RenderSettings {
-                                    max_memory: options.max_memory,
-                                    ..settings
-                                },
-                            )
-                        })
-                    }
-                };
+            let settings = ladder::settings(m.kind, r, entry.spp).map(|s| RenderSettings {
+                max_memory: options.max_memory,
+                ..s
+            });
+            let (mut run, rendered): (Run, Option<Rendered>) = match &settings {
+                Err(e) => {
+                    let mut run = run;
+                    run.status = format!("failed: {e}");
+                    (run, None)
+                }
+                Ok(settings) => {
+                    runs::measure(run, &brute.image, truth.as_ref().map(|t| &t.image), || {
+                        render::render_scene(&scene, tracer.as_ref(), settings)
+                    })
+                }
+            };
             // Fairness: a run at the reference's spp must have had its VPLs and gather points
             // (both deterministic in the seed; a method without VPLs is not checked).
             if let Some(rendered) = &rendered
@@ -516,10 +549,81 @@ pub fn run(options: &Options) -> Result<Evaluation> {
                     run.status.clone()
                 }
             ));
+            if let (Some(rendered), Ok(settings)) = (&rendered, settings)
+                && run.ok()
+                && repeats > 1
+            {
+                let times = vec![runs::Times::of(rendered)];
+                timed.push((
+                    evaluation.runs.len(),
+                    settings,
+                    runs::digest(rendered),
+                    times,
+                ));
+            } else {
+                bar.inc((repeats - 1) as u64);
+            }
             evaluation.runs.push(run);
             evaluation.notes = notes.clone();
             save(&evaluation)?;
             bar.inc(1);
+        }
+        // The repeats: every run of the scene again, in reverse order on every other pass.
+        for pass in 2..=repeats {
+            say(format!("{}: repeat {pass} of {repeats}", entry.name));
+            let order: Vec<usize> = match pass % 2 {
+                0 => (0..timed.len()).rev().collect(),
+                _ => (0..timed.len()).collect(),
+            };
+            for t in order {
+                let (at, settings, first, times) = &mut timed[t];
+                let run = &mut evaluation.runs[*at];
+                bar.set_message(format!(
+                    "{} {} {} ({pass})",
+                    entry.name, run.method, run.rung
+                ));
+                bar.inc(1);
+                if !run.ok() {
+                    continue;
+                }
+                match runs::time_again(|| render::render_scene(&scene, tracer.as_ref(), settings)) {
+                    Ok((time, digest)) if digest == *first => times.push(time),
+                    Ok(_) => {
+                        run.status = format!(
+                            "failed: render {pass} of {repeats} gave another image or other \
+                             rays per pixel than the first (not deterministic)"
+                        )
+                    }
+                    Err(e) => run.status = format!("failed: render {pass} of {repeats}: {e}"),
+                }
+                if run.ok() {
+                    runs::set_times(run, times);
+                } else {
+                    say(format!(
+                        "{} {} [{}] {}: {}",
+                        entry.name, run.method, run.rung, run.label, run.status
+                    ));
+                }
+            }
+            save(&evaluation)?;
+        }
+        if repeats > 1 {
+            for (at, _, _, _) in &timed {
+                let run = &evaluation.runs[*at];
+                if run.ok() {
+                    say(format!(
+                        "{} {} [{}] {}: median {:.3} s of {} ({:.3}–{:.3} s)",
+                        entry.name,
+                        run.method,
+                        run.rung,
+                        run.label,
+                        run.seconds,
+                        run.repeats,
+                        run.seconds_min,
+                        run.seconds_max
+                    ));
+                }
+            }
         }
         images.insert(
             entry.name.clone(),

@@ -59,6 +59,17 @@ pub struct Run {
     pub gather_seconds: f64,
     /// Seconds of the VPLs (the same for every method of a scene).
     pub vpl_seconds: f64,
+    /// Timed renders of the run: its times are those of the median one by `seconds` (the
+    /// suite's or `--repeats`' count; 1 in CSVs written before this column; 0 for a run that
+    /// failed before a render finished).
+    #[serde(default = "one")]
+    pub repeats: usize,
+    /// The least `seconds` over the repeats.
+    #[serde(default)]
+    pub seconds_min: f64,
+    /// The most `seconds` over the repeats.
+    #[serde(default)]
+    pub seconds_max: f64,
     /// Shadow rays per pixel, mean (matrix-building rays included).
     pub rays_mean: f64,
     /// Shadow rays per pixel, 95th percentile.
@@ -95,7 +106,7 @@ pub struct Run {
 }
 
 /// The CSV's columns, in order (every field of [`Run`]).
-pub const COLUMNS: [&str; 37] = [
+pub const COLUMNS: [&str; 40] = [
     "scene",
     "method",
     "rung",
@@ -114,6 +125,9 @@ pub const COLUMNS: [&str; 37] = [
     "tree_seconds",
     "gather_seconds",
     "vpl_seconds",
+    "repeats",
+    "seconds_min",
+    "seconds_max",
     "rays_mean",
     "rays_p95",
     "rays_max",
@@ -138,6 +152,88 @@ pub const COLUMNS: [&str; 37] = [
 
 /// The columns that are written but not read back.
 const DERIVED: usize = 3;
+
+/// One, the repeats of a run read from a CSV without that column.
+fn one() -> usize {
+    1
+}
+
+/// The times of one render of a run, as [`measure`] reads them from its stats.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Times {
+    /// The method's phases plus its light tree (what the run is charted by).
+    pub seconds: f64,
+    /// The method's phases.
+    pub method: f64,
+    /// The light tree.
+    pub tree: f64,
+    /// The gather points.
+    pub gather: f64,
+    /// The VPLs.
+    pub vpls: f64,
+}
+
+impl Times {
+    /// The times of `rendered`.
+    pub fn of(rendered: &Rendered) -> Self {
+        let s = &rendered.stats.stages;
+        Self {
+            seconds: s.method_and_tree(),
+            method: s.method,
+            tree: s.light_tree,
+            gather: s.gather_points,
+            vpls: s.vpls,
+        }
+    }
+}
+
+/// A digest of what a render produced (its pixels and its shadow rays per pixel): the repeats
+/// of a run must all give the first one's, the renderer being deterministic.
+pub fn digest(rendered: &Rendered) -> String {
+    let mut bytes = Vec::with_capacity(
+        rendered.image.pixels.len() * 12 + rendered.shadow_rays_per_pixel.len() * 8,
+    );
+    for p in &rendered.image.pixels {
+        for c in p.to_array() {
+            bytes.extend_from_slice(&c.to_bits().to_le_bytes());
+        }
+    }
+    for r in &rendered.shadow_rays_per_pixel {
+        bytes.extend_from_slice(&r.to_le_bytes());
+    }
+    super::cache::sha256(&bytes)
+}
+
+/// Set `run`'s times from those of its renders `times` (at least one): each is that of the
+/// median render by `seconds` (of an even count, the lower of the middle two), with the least
+/// and the most `seconds` and the count.
+pub fn set_times(run: &mut Run, times: &[Times]) {
+    let mut sorted = times.to_vec();
+    sorted.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
+    let Some(median) = sorted.get((sorted.len().max(1) - 1) / 2) else {
+        return;
+    };
+    run.seconds = median.seconds;
+    run.method_seconds = median.method;
+    run.tree_seconds = median.tree;
+    run.gather_seconds = median.gather;
+    run.vpl_seconds = median.vpls;
+    run.repeats = sorted.len();
+    run.seconds_min = sorted[0].seconds;
+    run.seconds_max = sorted[sorted.len() - 1].seconds;
+}
+
+/// Render a run again for its time: `Ok` with the render's times and [`digest`], or why it
+/// did not render (an error or a panic, caught).
+pub fn time_again(
+    render: impl FnOnce() -> Result<Rendered>,
+) -> std::result::Result<(Times, String), String> {
+    match catch_unwind(AssertUnwindSafe(render)) {
+        Ok(Ok(r)) => Ok((Times::of(&r), digest(&r))),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(p) => Err(format!("panicked: {}", panic_text(p.as_ref()))),
+    }
+}
 
 impl Run {
     /// Whether the run succeeded.
@@ -253,11 +349,7 @@ pub fn measure(
     run.vpls = s.vpls;
     // The light tree is reported apart but counted in a run's time: the methods that use it
     // need it, the others do not build it.
-    run.gather_seconds = s.stages.gather_points;
-    run.vpl_seconds = s.stages.vpls;
-    run.tree_seconds = s.stages.light_tree;
-    run.method_seconds = s.stages.method;
-    run.seconds = s.stages.method_and_tree();
+    set_times(&mut run, &[Times::of(&rendered)]);
     run.rays_mean = s.shadow_rays_per_pixel.mean;
     run.rays_p95 = s.shadow_rays_per_pixel.p95;
     run.rays_max = s.shadow_rays_per_pixel.max;
@@ -501,6 +593,105 @@ mod tests {
         let torn = &text[..text.len() - 5];
         let (back, _) = from_csv(torn);
         assert_eq!(back[0], runs[0]);
+    }
+
+    #[test]
+    fn a_run_takes_its_median_renders_times() {
+        let t = |seconds: f64| Times {
+            seconds,
+            method: seconds - 0.25,
+            tree: 0.25,
+            gather: 10.0 * seconds,
+            vpls: 100.0 * seconds,
+        };
+        let mut run = Run::default();
+        set_times(&mut run, &[t(3.0), t(1.0), t(2.0)]);
+        assert_eq!(
+            (run.seconds, run.seconds_min, run.seconds_max, run.repeats),
+            (2.0, 1.0, 3.0, 3)
+        );
+        // Every time of the same (median) render.
+        assert_eq!(
+            (
+                run.method_seconds,
+                run.tree_seconds,
+                run.gather_seconds,
+                run.vpl_seconds
+            ),
+            (1.75, 0.25, 20.0, 200.0)
+        );
+        // Of an even count, the lower of the middle two.
+        set_times(&mut run, &[t(4.0), t(1.0), t(3.0), t(2.0)]);
+        assert_eq!((run.seconds, run.seconds_max, run.repeats), (2.0, 4.0, 4));
+        set_times(&mut run, &[t(0.5)]);
+        assert_eq!(
+            (run.seconds, run.seconds_min, run.seconds_max),
+            (0.5, 0.5, 0.5)
+        );
+    }
+
+    #[test]
+    fn a_csv_without_the_repeats_columns_reads_as_one_render() {
+        let run = Run {
+            scene: "cornell".into(),
+            status: "ok".into(),
+            seconds: 0.5,
+            repeats: 3,
+            seconds_min: 0.4,
+            seconds_max: 0.7,
+            ..Run::default()
+        };
+        // No cell of this run is quoted, so a comma parts every cell.
+        let text = to_csv(std::slice::from_ref(&run));
+        let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        let gone = ["repeats", "seconds_min", "seconds_max"];
+        let old: String = rows
+            .iter()
+            .map(|row| {
+                let cells: Vec<&str> = (0..row.len())
+                    .filter(|&k| !gone.contains(&rows[0][k]))
+                    .map(|k| row[k])
+                    .collect();
+                cells.join(",") + "\n"
+            })
+            .collect();
+        let (back, bad) = from_csv(&old);
+        assert_eq!(bad, 0);
+        assert_eq!(
+            (
+                back[0].repeats,
+                back[0].seconds_min,
+                back[0].seconds_max,
+                back[0].seconds
+            ),
+            (1, 0.0, 0.0, 0.5)
+        );
+        assert_eq!(from_csv(&text).0, vec![run]);
+    }
+
+    #[test]
+    fn the_digest_sees_one_pixel_and_one_ray_count() {
+        let mut image = Image::new(3, 2);
+        image.pixels = (0..6).map(|k| Vec3::splat(k as f32 * 0.25)).collect();
+        let rendered = Rendered {
+            image,
+            stats: Default::default(),
+            shadow_rays_per_pixel: vec![5; 6],
+            cut_size_per_pixel: None,
+            groups: None,
+        };
+        let first = digest(&rendered);
+        assert_eq!(digest(&rendered.clone()), first);
+        let mut other = rendered.clone();
+        other.image.pixels[4].y = f32::from_bits(other.image.pixels[4].y.to_bits() + 1);
+        assert_ne!(digest(&other), first);
+        let mut other = rendered.clone();
+        other.shadow_rays_per_pixel[0] = 6;
+        assert_ne!(digest(&other), first);
+        // -0 and +0 are other bits: a sign change counts too.
+        let mut other = rendered;
+        other.image.pixels[0].x = -0.0;
+        assert_ne!(digest(&other), first);
     }
 
     #[test]

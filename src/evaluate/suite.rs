@@ -13,6 +13,8 @@ use crate::methods::MethodKind;
 pub const DEFAULT_TARGETS: [f64; 3] = [1e-5, 3e-6, 1e-6];
 /// The default relative-MSE targets against the path-traced truth.
 pub const DEFAULT_TRUTH_TARGETS: [f64; 2] = [1e-2, 3e-3];
+/// The most timed renders per run a suite (or `--repeats`) may ask.
+pub const MAX_REPEATS: usize = 100;
 /// The default samples per pixel of the path-traced truth.
 pub const DEFAULT_TRUTH_SPP: u32 = 1024;
 
@@ -29,6 +31,8 @@ struct SuiteFile {
     truth_targets: Option<Vec<f64>>,
     #[serde(default)]
     figure_target: Option<f64>,
+    #[serde(default)]
+    repeats: Option<usize>,
     #[serde(default)]
     truth: Option<TruthFile>,
     #[serde(default)]
@@ -133,6 +137,9 @@ pub struct Suite {
     pub truth_targets: Vec<f64>,
     /// The error (against brute force) at which the figure shows each method.
     pub figure_target: f64,
+    /// Timed renders per run (default 1, at most [`MAX_REPEATS`]): a run's times are its
+    /// median render's.
+    pub repeats: usize,
     /// Samples per pixel of the path-traced truth; `None` when it is off or this build has
     /// no `path` method.
     pub truth_spp: Option<u32>,
@@ -200,6 +207,14 @@ impl Suite {
             Some(t) if t.is_finite() && t > 0.0 => t,
             Some(t) => return Err(err(format!("figure_target must be positive, got {t}"))),
             None => targets[targets.len() / 2],
+        };
+
+        let repeats = match file.repeats {
+            None => 1,
+            Some(r) if (1..=MAX_REPEATS).contains(&r) => r,
+            Some(r) => {
+                return Err(err(format!("repeats must be 1 to {MAX_REPEATS}, got {r}")));
+            }
         };
 
         let truth = file.truth.unwrap_or(TruthFile {
@@ -370,6 +385,7 @@ impl Suite {
             targets,
             truth_targets,
             figure_target,
+            repeats,
             truth_spp,
             scenes,
             methods,
