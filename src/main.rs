@@ -147,6 +147,12 @@ struct EvaluateArgs {
     /// out/evaluate/<suite>-<scene>-…] then holds only their runs and report.
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
+    /// Run only these of the suite's methods (names as in its tables, comma-separated), such
+    /// as the main method and the baseline a comparison needs; the references are rendered
+    /// all the same. The output folder [default: out/evaluate/<suite>[-<scene>…]-<method>…]
+    /// then holds only their runs and report.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
     /// Ray tracing back end of every render.
     #[arg(long, default_value_t = Backend::default_available())]
     backend: Backend,
@@ -620,8 +626,8 @@ fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| "suite".into());
     let out = args.out.unwrap_or_else(|| {
         let mut name = stem;
-        for scene in &args.scenes {
-            name = format!("{name}-{scene}");
+        for part in args.scenes.iter().chain(&args.methods) {
+            name = format!("{name}-{part}");
         }
         if args.quick {
             name.push_str("-quick");
@@ -634,6 +640,7 @@ fn evaluate(args: EvaluateArgs) -> Result<ExitCode> {
         cache: args.cache,
         quick: args.quick,
         scenes: args.scenes,
+        methods: args.methods,
         backend: args.backend,
         progress: !args.quiet,
         max_memory: args.max_memory.unwrap_or_else(memory::default_limit),

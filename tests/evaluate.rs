@@ -26,6 +26,7 @@ fn options(suite: &Path, out: &Path) -> Options {
         cache: None,
         quick: false,
         scenes: Vec::new(),
+        methods: Vec::new(),
         backend: Backend::default_available(),
         progress: false,
         max_memory: manylights::memory::default_limit(),

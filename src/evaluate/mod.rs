@@ -128,6 +128,8 @@ pub struct Options {
     pub quick: bool,
     /// Run only these of the suite's scenes ([`Suite::only`]); all when empty.
     pub scenes: Vec<String>,
+    /// Run only these of the suite's methods ([`Suite::only_methods`]); all when empty.
+    pub methods: Vec<String>,
     /// Back end of every render.
     pub backend: Backend,
     /// Show the progress bar and a line per run.
@@ -275,6 +277,9 @@ pub fn run(options: &Options) -> Result<Evaluation> {
     let mut suite = Suite::load(&options.suite)?;
     if !options.scenes.is_empty() {
         suite = suite.only(&options.scenes)?;
+    }
+    if !options.methods.is_empty() {
+        suite = suite.only_methods(&options.methods)?;
     }
     if options.quick {
         suite = suite.quick(|s| file_settings(&s.path));

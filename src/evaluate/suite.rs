@@ -453,6 +453,39 @@ impl Suite {
         Ok(self)
     }
 
+    /// The suite with only the methods named (by [`MethodKind`] name, as in its tables), in the
+    /// suite's order, and a note that says so; a name that is not one of its methods is an
+    /// error listing them. The references (brute force, the truth) are rendered all the same.
+    pub fn only_methods(mut self, names: &[String]) -> Result<Self> {
+        if let Some(unknown) = names
+            .iter()
+            .find(|n| !self.methods.iter().any(|m| m.kind.name() == n.as_str()))
+        {
+            let known: Vec<&str> = self.methods.iter().map(|m| m.kind.name()).collect();
+            return Err(Error::Param(format!(
+                "--methods: {} has no method '{unknown}' (its methods: {})",
+                self.path.display(),
+                known.join(", ")
+            )));
+        }
+        let all = self.methods.len();
+        self.methods
+            .retain(|m| names.iter().any(|n| n.as_str() == m.kind.name()));
+        let kept: Vec<&str> = self.methods.iter().map(|m| m.kind.name()).collect();
+        let mut note = format!(
+            "--methods: {} of the suite's {all} methods",
+            kept.join(", ")
+        );
+        if !kept.contains(&self.main.name()) {
+            note += &format!(
+                " (not its main method, {}: the tables give no speedups)",
+                self.main.name()
+            );
+        }
+        self.notes.push(note);
+        Ok(self)
+    }
+
     /// The methods run on `scene`, in the suite's order.
     pub fn methods_of<'a>(
         &'a self,
@@ -543,6 +576,47 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("no scene 'd' (its scenes: a, b, c)"), "{e}");
+    }
+
+    #[test]
+    fn only_methods_keeps_the_named_methods_and_names_the_unknown() {
+        let text = "[[scene]]\npath = \"a.toml\"\n[[method]]\nname = \"lightcuts\"\nladder = [{}]\n[[method]]\nname = \"md-lightcuts\"\nladder = [{}]\n[[method]]\nname = \"sampling-recovery\"\nladder = [{}, { alpha = 0.01 }]\n";
+        let s = parse(text)
+            .unwrap()
+            .only_methods(&["sampling-recovery".into(), "lightcuts".into()])
+            .unwrap();
+        let kinds: Vec<_> = s.methods.iter().map(|m| m.kind.name()).collect();
+        assert_eq!(kinds, ["lightcuts", "sampling-recovery"]);
+        assert_eq!(s.methods[1].rungs.len(), 2);
+        assert!(
+            s.notes
+                .iter()
+                .any(|n| n == "--methods: lightcuts, sampling-recovery of the suite's 3 methods"),
+            "{:?}",
+            s.notes
+        );
+        let s = parse(text)
+            .unwrap()
+            .only_methods(&["md-lightcuts".into()])
+            .unwrap();
+        assert!(
+            s.notes
+                .iter()
+                .any(|n| n.contains("not its main method, sampling-recovery")),
+            "{:?}",
+            s.notes
+        );
+        let e = parse(text)
+            .unwrap()
+            .only_methods(&["path".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(
+                "no method 'path' (its methods: lightcuts, md-lightcuts, sampling-recovery)"
+            ),
+            "{e}"
+        );
     }
 
     #[test]
