@@ -186,6 +186,13 @@ fn the_quick_suite_runs_end_to_end_and_resumes() {
     for r in &rows {
         assert!(r.ok(), "{r:?}");
         assert!(r.seconds > 0.0 && r.rays_mean > 0.0, "{r:?}");
+        // One render: its time is the least and the most.
+        assert_eq!(r.repeats, 1, "{r:?}");
+        assert_eq!(
+            (r.seconds_min, r.seconds_max),
+            (r.seconds, r.seconds),
+            "{r:?}"
+        );
         assert!(r.relmse_brute.is_some() && r.off20_brute.is_some(), "{r:?}");
         if r.method == "brute" {
             assert_eq!(r.relmse_brute, Some(0.0), "brute force against itself");

@@ -665,6 +665,10 @@ fn write_report(
         .collect();
     let mut html_scenes = Vec::new();
     let mut eq_md = format!("# Equal quality: {}\n\n", suite.name);
+    if let Some(line) = repeats_line(runs) {
+        eq_md += &line;
+        eq_md += "\n\n";
+    }
     for entry in &suite.scenes {
         let methods: Vec<String> = suite
             .methods_of(entry)
@@ -767,6 +771,35 @@ fn write_report(
     )?;
     let page = html::page(suite, evaluation, &html_scenes, &stability, &worst);
     write_text(&out.join("index.html"), &page)
+}
+
+/// Where the runs were rendered several times (`--repeats`), what their times are and how far
+/// the renders of one run were apart: the slowest over the fastest, the median and the most
+/// over the runs. `None` where every run was rendered once.
+pub fn repeats_line(runs: &[Run]) -> Option<String> {
+    let mut spread: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.ok() && r.repeats > 1 && r.seconds_min > 0.0)
+        .map(|r| r.seconds_max / r.seconds_min)
+        .collect();
+    if spread.is_empty() {
+        return None;
+    }
+    spread.sort_by(f64::total_cmp);
+    let counts: std::collections::BTreeSet<usize> = runs
+        .iter()
+        .filter(|r| r.ok() && r.repeats > 1)
+        .map(|r| r.repeats)
+        .collect();
+    let counts: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
+    Some(format!(
+        "Times are each run's median render of {} (every repeat gave the run's first image); \
+         the slowest over the fastest render of a run: median {:.2}, at most {:.2}, over {} runs.",
+        counts.join(" or "),
+        spread[(spread.len() - 1) / 2],
+        spread[spread.len() - 1],
+        spread.len()
+    ))
 }
 
 fn write_text(path: &Path, text: &str) -> Result<()> {
