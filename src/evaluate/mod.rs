@@ -257,6 +257,18 @@ fn render_reference(
     })
 }
 
+/// A run of the scene being evaluated that rendered (not resumed) and is ok, for its repeats.
+struct Timed {
+    /// Its place in the evaluation's runs.
+    at: usize,
+    /// What it renders with.
+    settings: RenderSettings,
+    /// Its first render's [`runs::digest`], which every repeat must give.
+    first: String,
+    /// Every render's times so far.
+    times: Vec<runs::Times>,
+}
+
 /// What the report needs of a scene beyond its runs.
 struct SceneImages {
     brute: Image,
@@ -309,13 +321,7 @@ pub fn run(options: &Options) -> Result<Evaluation> {
     };
 
     let repeats = match options.repeats {
-        Some(r) if !(1..=suite::MAX_REPEATS).contains(&r) => {
-            return Err(Error::Param(format!(
-                "--repeats must be 1 to {}, got {r}",
-                suite::MAX_REPEATS
-            )));
-        }
-        Some(r) => r,
+        Some(r) => suite::check_repeats(r).map_err(|e| Error::Param(format!("--repeats {e}")))?,
         None => suite.repeats,
     };
     let total: usize = suite
@@ -480,9 +486,8 @@ pub fn run(options: &Options) -> Result<Evaluation> {
             Some(t) => cache::sha256(format!("{}\n{}", key.hex, t.info.key).as_bytes()),
         };
 
-        // The runs rendered (not resumed) and ok, for the repeats: their place in
-        // `evaluation.runs`, settings, first render's digest and every render's times.
-        let mut timed: Vec<(usize, RenderSettings, String, Vec<runs::Times>)> = Vec::new();
+        // The runs rendered (not resumed) and ok, for the repeats.
+        let mut timed: Vec<Timed> = Vec::new();
         for (m, r) in &rungs {
             let run = base(m, r, &runs_key);
             bar.set_message(format!("{} {} {}", entry.name, m.kind, r.index + 1));
@@ -558,13 +563,12 @@ pub fn run(options: &Options) -> Result<Evaluation> {
                 && run.ok()
                 && repeats > 1
             {
-                let times = vec![runs::Times::of(rendered)];
-                timed.push((
-                    evaluation.runs.len(),
+                timed.push(Timed {
+                    at: evaluation.runs.len(),
                     settings,
-                    runs::digest(rendered),
-                    times,
-                ));
+                    first: runs::digest(rendered),
+                    times: vec![runs::Times::of(rendered)],
+                });
             } else {
                 bar.inc((repeats - 1) as u64);
             }
@@ -581,7 +585,12 @@ pub fn run(options: &Options) -> Result<Evaluation> {
                 _ => (0..timed.len()).collect(),
             };
             for t in order {
-                let (at, settings, first, times) = &mut timed[t];
+                let Timed {
+                    at,
+                    settings,
+                    first,
+                    times,
+                } = &mut timed[t];
                 let run = &mut evaluation.runs[*at];
                 bar.set_message(format!(
                     "{} {} {} ({pass})",
@@ -613,8 +622,8 @@ pub fn run(options: &Options) -> Result<Evaluation> {
             save(&evaluation)?;
         }
         if repeats > 1 {
-            for (at, _, _, _) in &timed {
-                let run = &evaluation.runs[*at];
+            for t in &timed {
+                let run = &evaluation.runs[t.at];
                 if run.ok() {
                     say(format!(
                         "{} {} [{}] {}: median {:.3} s of {} ({:.3}–{:.3} s)",

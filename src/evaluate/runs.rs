@@ -228,8 +228,13 @@ pub fn set_times(run: &mut Run, times: &[Times]) {
 pub fn time_again(
     render: impl FnOnce() -> Result<Rendered>,
 ) -> std::result::Result<(Times, String), String> {
+    caught(render).map(|r| (Times::of(&r), digest(&r)))
+}
+
+/// Run `render`, its error or panic (caught) as text: `panicked: …` for a panic.
+fn caught(render: impl FnOnce() -> Result<Rendered>) -> std::result::Result<Rendered, String> {
     match catch_unwind(AssertUnwindSafe(render)) {
-        Ok(Ok(r)) => Ok((Times::of(&r), digest(&r))),
+        Ok(Ok(r)) => Ok(r),
         Ok(Err(e)) => Err(e.to_string()),
         Err(p) => Err(format!("panicked: {}", panic_text(p.as_ref()))),
     }
@@ -329,14 +334,10 @@ pub fn measure(
     truth: Option<&Image>,
     render: impl FnOnce() -> Result<Rendered>,
 ) -> (Run, Option<Rendered>) {
-    let rendered = match catch_unwind(AssertUnwindSafe(render)) {
-        Ok(Ok(r)) => r,
-        Ok(Err(e)) => {
+    let rendered = match caught(render) {
+        Ok(r) => r,
+        Err(e) => {
             run.status = format!("failed: {e}");
-            return (run, None);
-        }
-        Err(p) => {
-            run.status = format!("failed: panicked: {}", panic_text(p.as_ref()));
             return (run, None);
         }
     };

@@ -15,6 +15,15 @@ pub const DEFAULT_TARGETS: [f64; 3] = [1e-5, 3e-6, 1e-6];
 pub const DEFAULT_TRUTH_TARGETS: [f64; 2] = [1e-2, 3e-3];
 /// The most timed renders per run a suite (or `--repeats`) may ask.
 pub const MAX_REPEATS: usize = 100;
+/// `repeats` if it is 1 to [`MAX_REPEATS`], else what it must be (after the name of what
+/// gave it).
+pub fn check_repeats(repeats: usize) -> std::result::Result<usize, String> {
+    if (1..=MAX_REPEATS).contains(&repeats) {
+        Ok(repeats)
+    } else {
+        Err(format!("must be 1 to {MAX_REPEATS}, got {repeats}"))
+    }
+}
 /// The default samples per pixel of the path-traced truth.
 pub const DEFAULT_TRUTH_SPP: u32 = 1024;
 
@@ -211,10 +220,7 @@ impl Suite {
 
         let repeats = match file.repeats {
             None => 1,
-            Some(r) if (1..=MAX_REPEATS).contains(&r) => r,
-            Some(r) => {
-                return Err(err(format!("repeats must be 1 to {MAX_REPEATS}, got {r}")));
-            }
+            Some(r) => check_repeats(r).map_err(|e| err(format!("repeats {e}")))?,
         };
 
         let truth = file.truth.unwrap_or(TruthFile {
