@@ -50,3 +50,5 @@ pub mod render;
 pub mod verify;
 pub mod bench;
 pub mod evaluate;
+#[cfg(test)]
+mod test_dir;

@@ -337,7 +337,8 @@ mod tests {
         for (i, p) in img.pixels.iter_mut().enumerate() {
             *p = Vec3::new(i as f32 * 0.25, 1e-6 * i as f32, 1000.0 + i as f32);
         }
-        let path = std::env::temp_dir().join(format!("manylights-rt-{}.exr", std::process::id()));
+        let dir = crate::test_dir::TempDir::new("rt");
+        let path = dir.join("rt.exr");
         write_exr(&path, &img).unwrap();
         let back = read_exr(&path).unwrap();
         assert_eq!(back, img);

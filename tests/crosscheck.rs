@@ -79,7 +79,8 @@ fn every_scene_has_identical_visibility() {
 #[test]
 fn crosscheck_command_reports_and_passes() {
     let scene = common::scene_path("cornell-box/cornell-box.toml");
-    let json = common::temp_dir("crosscheck-cli").join("report.json");
+    let dir = common::temp_dir("crosscheck-cli");
+    let json = dir.join("report.json");
     let o = Command::new(env!("CARGO_BIN_EXE_manylights"))
         .args([
             "crosscheck",

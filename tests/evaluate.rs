@@ -11,12 +11,13 @@ use manylights::evaluate::{self, Options};
 use manylights::film::Image;
 use manylights::scene;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("manylights-evaluate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+#[path = "../src/test_dir.rs"]
+mod test_dir;
+
+use test_dir::TempDir;
+
+fn temp_dir(name: &str) -> TempDir {
+    TempDir::new(&format!("evaluate-{name}"))
 }
 
 fn options(suite: &Path, out: &Path) -> Options {
@@ -284,7 +285,6 @@ fn the_quick_suite_runs_end_to_end_and_resumes() {
     let resumed = evaluate::run(&options(&suite_path, &out)).unwrap();
     assert_eq!(resumed.runs.len(), expected);
     assert_eq!(resumed.runs[..3], evaluation.runs[..3]);
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]
@@ -316,7 +316,6 @@ fn a_failing_scene_is_reported_and_the_rest_go_on() {
     assert!(html.contains("class=\"fail\""));
     let stability = std::fs::read_to_string(out.join("stability.md")).unwrap();
     assert!(stability.contains("**FAIL** run failed"), "{stability}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -399,7 +398,6 @@ fn repeats_time_every_run_several_times_and_a_resume_asks_for_as_many() {
     assert!(err.contains("repeats must be 1 to 100, got 0"), "{err}");
     let err = Suite::load(&write_suite(101)).unwrap_err().to_string();
     assert!(err.contains("got 101"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A copy of the Cornell box (scene, OBJs, MTL) in its own folder.
@@ -529,7 +527,6 @@ fn the_cache_key_changes_with_every_input_and_a_cached_reference_is_reused() {
     assert_eq!(renders.get(), 2);
     cache::obtain(&cache_dir, &base, (3, 2), render).unwrap_or_else(|_| unreachable!());
     assert_eq!(renders.get(), 3);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The names (without `.toml`) of the TOML files in `folder` of the project, sorted.

@@ -105,7 +105,7 @@ fn binary_ply(extra_elements: &str) -> Vec<u8> {
     b
 }
 
-fn ply_scene(name: &str, file: &str, bytes: &[u8]) -> PathBuf {
+fn ply_scene(name: &str, file: &str, bytes: &[u8]) -> common::TempFile {
     let toml = format!(
         "{CAMERA}{LIGHT}[[mesh]]\nfile = \"{file}\"\n[mesh.material]\nkd = [0.5, 0.5, 0.5]\n"
     );

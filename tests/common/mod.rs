@@ -3,6 +3,10 @@
 
 pub mod floor;
 pub mod quad;
+#[path = "../../src/test_dir.rs"]
+mod test_dir;
+
+pub use test_dir::{TempDir, TempFile};
 
 use std::path::{Path, PathBuf};
 
@@ -60,11 +64,9 @@ pub fn render(scene: &Scene, tracer: &dyn Tracer, settings: &RenderSettings) -> 
     render_scene(scene, tracer, settings).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A temporary directory unique to this test process and `name`.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("manylights-it-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A temporary directory unique to this test process and `name` ([`TempDir`]).
+pub fn temp_dir(name: &str) -> TempDir {
+    TempDir::new(&format!("it-{name}"))
 }
 
 /// A tracer that counts the occlusion rays it is asked to trace, so that a test can check a
