@@ -57,7 +57,7 @@ impl Drop for TempDir {
 
 /// A file in a [`TempDir`] of its own, which goes with it. Reads as the file's path.
 pub struct TempFile {
-    /// The folder (dropped after the file's path).
+    /// The folder, removed when this is dropped.
     pub dir: TempDir,
     path: PathBuf,
 }

@@ -11,8 +11,8 @@ pub const QUAD: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
 /// The light, 1 above the quad's centre.
 pub const LIGHT: &str = "[[point_light]]\nposition = [0.5, 0.5, 1]\nintensity = [1, 1, 1]\n";
 
-/// A scene folder (unique to this test process and `name`) with `files`; returns the path of
-/// its `scene.toml`.
+/// A scene folder (unique to this test process and `name`) with `files`; returns its
+/// `scene.toml`, whose folder goes when it is dropped.
 pub fn scene_dir<B: AsRef<[u8]>>(name: &str, files: &[(&str, B)]) -> TempFile {
     let d = super::temp_dir(name);
     for (f, bytes) in files {
