@@ -5,6 +5,31 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// `$t` (with a `path` field) reads as that path: `&$t` where a `&Path` is asked, `AsRef<Path>`
+/// and `AsRef<OsStr>` (a `Command`'s argument).
+macro_rules! reads_as_its_path {
+    ($t:ty) => {
+        impl std::ops::Deref for $t {
+            type Target = Path;
+            fn deref(&self) -> &Path {
+                &self.path
+            }
+        }
+
+        impl AsRef<Path> for $t {
+            fn as_ref(&self) -> &Path {
+                &self.path
+            }
+        }
+
+        impl AsRef<std::ffi::OsStr> for $t {
+            fn as_ref(&self) -> &std::ffi::OsStr {
+                self.path.as_os_str()
+            }
+        }
+    };
+}
+
 /// A test's temporary directory, removed with what it holds when dropped, but kept where the
 /// test failed (dropped while panicking), for a look at what it wrote. Reads as its path.
 pub struct TempDir {
@@ -26,24 +51,7 @@ impl TempDir {
     }
 }
 
-impl std::ops::Deref for TempDir {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.path
-    }
-}
-
-impl AsRef<Path> for TempDir {
-    fn as_ref(&self) -> &Path {
-        &self.path
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for TempDir {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.path.as_os_str()
-    }
-}
+reads_as_its_path!(TempDir);
 
 impl Drop for TempDir {
     fn drop(&mut self) {
@@ -70,21 +78,4 @@ impl TempFile {
     }
 }
 
-impl std::ops::Deref for TempFile {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.path
-    }
-}
-
-impl AsRef<Path> for TempFile {
-    fn as_ref(&self) -> &Path {
-        &self.path
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for TempFile {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.path.as_os_str()
-    }
-}
+reads_as_its_path!(TempFile);
