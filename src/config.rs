@@ -205,7 +205,10 @@ pub struct RecoveryParams {
     /// Most list positions N(j) (supplement Eq. 1) reaches each way.
     #[arg(long, default_value_t = 8, value_parser = within::<usize>(Range::closed(0.0, 1024.0)))]
     pub max_walk: usize,
-    /// ρ₀: share of each column traced at first, and added per adaptive round.
+    /// ρ₀: share of each column traced at first, and added per adaptive round. More leaves
+    /// fewer entries guessed: where a pixel is off by many small wrong guesses that add up (on
+    /// the glossy floor, 128², 100k VPLs, two pixels 24–32 % off along the box's contact shadow
+    /// at ρ₀ 0.02), 0.15 takes them out at about the same time (README, scale suite).
     #[arg(long, default_value_t = 0.08, value_parser = within::<f32>(Range::open_closed(0.0, 1.0)))]
     pub sample_rate: f32,
     /// Fresh rows per column and round that validate the prediction (at least 1: the
