@@ -118,8 +118,46 @@ pub fn brdf(m: &Material, n: Vec3, wo: Vec3, wi: Vec3) -> Vec3 {
 pub struct Bsdf {
     /// k_d / π.
     diffuse: Vec3,
-    /// The Phong lobe: k_s, (n + 2) / 2π, n and ω_r; `None` for a diffuse material.
-    lobe: Option<(Vec3, f32, f32, Vec3)>,
+    /// The Phong lobe; `None` for a diffuse material.
+    lobe: Option<Lobe>,
+}
+
+/// A normalised Phong lobe at one gather point.
+#[derive(Clone, Copy, Debug)]
+struct Lobe {
+    /// k_s.
+    ks: Vec3,
+    /// (n + 2) / 2π.
+    norm: f32,
+    /// n.
+    ns: f32,
+    /// ω_r, the mirror direction.
+    wr: Vec3,
+    /// Where ω_r · ω_i is below this, `powf` gives cosⁿ exactly 0 ([`zero_below`]).
+    zero_below: f32,
+}
+
+/// A cosine below which `c.powf(ns)` is exactly 0: cⁿ is then below 2⁻¹⁵², a quarter of half
+/// the least subnormal (2⁻¹⁵⁰), which `powf` (correctly rounded but for less than one unit)
+/// rounds to 0. It is 2^(−k + f) with k = ⌈152 / n⌉, f = k − 152 / n, with the convex 2^f
+/// bounded from below by the greater of its tangents at 0 and 1, 1 + f ln 2 and
+/// 2 (1 − (1 − f) ln 2): at most 6 % under the exact 2^(−152/n), whose own `powf` would cost
+/// what it saves. On the glossy floor's Phong lobe (n = 300) it is 0.67 (exact 0.70): most
+/// directions, whose `powf` took glibc's underflow path. 0 (no cosine) where n is so small
+/// that none underflows, and above 10⁶, where the factor 4 of margin is a relative change of
+/// the cosine (ln 4 / n) that the bound's own rounding could exceed.
+fn zero_below(ns: f32) -> f32 {
+    let x = 152.0 / ns;
+    // n = 0 included: x is ∞.
+    if x.is_nan() || x >= 126.0 || ns > 1e6 {
+        return 0.0;
+    }
+    let k = x.ceil();
+    let f = k - x;
+    // 2⁻ᵏ exactly, k in 1..=126: a normal float.
+    let power = f32::from_bits(((127 - k as i32) as u32) << 23);
+    let ln2 = std::f32::consts::LN_2;
+    power * (1.0 + f * ln2).max(2.0 * (1.0 - (1.0 - f) * ln2))
 }
 
 /// The mirror direction of `wo` about unit `n`: the axis of the Phong lobe.
@@ -134,23 +172,29 @@ impl Bsdf {
     pub fn new(m: &Material, n: Vec3, wo: Vec3) -> Self {
         Self {
             diffuse: diffuse_part(m),
-            lobe: m
-                .is_glossy()
-                .then(|| (m.ks, lobe_norm(m.ns), m.ns, mirror(n, wo))),
+            lobe: m.is_glossy().then(|| Lobe {
+                ks: m.ks,
+                norm: lobe_norm(m.ns),
+                ns: m.ns,
+                wr: mirror(n, wo),
+                zero_below: zero_below(m.ns),
+            }),
         }
     }
 
     /// `f_r(ω_o, wi)`.
     #[inline]
     pub fn eval(&self, wi: Vec3) -> Vec3 {
-        let Some((ks, norm, ns, wr)) = self.lobe else {
+        let Some(lobe) = self.lobe else {
             return self.diffuse;
         };
-        let c = wr.dot(wi);
-        if c <= 0.0 {
+        let c = lobe.wr.dot(wi);
+        // Where cⁿ is 0, the diffuse part plus k_s · (norm · 0) is the diffuse part: the same
+        // value without `powf`.
+        if c <= 0.0 || c < lobe.zero_below {
             return self.diffuse;
         }
-        self.diffuse + ks * (norm * c.powf(ns))
+        self.diffuse + lobe.ks * (lobe.norm * c.powf(lobe.ns))
     }
 }
 
@@ -482,6 +526,63 @@ mod tests {
             }
         }
         assert!(nonzero > 2000 && zero > 2000, "{nonzero} lit, {zero} not");
+    }
+
+    /// Below [`zero_below`], `powf` gives 0, so the BRDF is the diffuse part, bit for bit, as
+    /// `powf` makes it; and the bound lies close under the exact 2^(−152/n).
+    #[test]
+    fn a_lobe_is_zero_below_its_bound_as_powf_makes_it() {
+        for ns in [
+            1e-3, 0.5, 1.0, 1.2, 7.0, 40.0, 100.0, 151.9, 152.0, 300.0, 1e4, 3e5, 1e6, 1e9,
+        ] {
+            let z = zero_below(ns);
+            let exact = 2f64.powf(-152.0 / ns as f64);
+            assert!(z as f64 <= exact, "n = {ns}: {z} above {exact}");
+            if (2.0..=1e6).contains(&ns) {
+                assert!(z as f64 > 0.9 * exact, "n = {ns}: {z} far under {exact}");
+            }
+            // Every float just under the bound, and a spread of smaller ones, has cⁿ = 0.
+            let mut c = z;
+            for _ in 0..1000 {
+                c = c.next_down();
+                if c <= 0.0 {
+                    break;
+                }
+                assert_eq!(c.powf(ns), 0.0, "n = {ns}, c = {c}");
+            }
+            for k in 1..=100 {
+                let c = z * k as f32 / 101.0;
+                assert_eq!(c.powf(ns), 0.0, "n = {ns}, c = {c}");
+            }
+        }
+        assert_eq!(zero_below(0.0), 0.0);
+        // The BRDF with and without the shortcut, across the bound.
+        let m = Material {
+            name: "g".into(),
+            kd: Vec3::new(0.1, 0.2, 0.3),
+            ks: Vec3::splat(0.8),
+            ns: 300.0,
+            ke: Vec3::ZERO,
+        };
+        let bsdf = Bsdf::new(&m, Vec3::Z, Vec3::Z);
+        let (mut below, mut above) = (0, 0);
+        for i in 0..=2000 {
+            let c = i as f32 / 2000.0;
+            let wi = Vec3::new((1.0 - c * c).max(0.0).sqrt(), 0.0, c);
+            let cos = Vec3::Z.dot(wi);
+            let want = diffuse_part(&m) + m.ks * (lobe_norm(m.ns) * cos.max(0.0).powf(m.ns));
+            assert_eq!(
+                bsdf.eval(wi).to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits),
+                "c = {c}"
+            );
+            *(if cos < zero_below(m.ns) {
+                &mut below
+            } else {
+                &mut above
+            }) += 1;
+        }
+        assert!(below > 1000 && above > 500, "{below} below, {above} above");
     }
 
     #[test]
