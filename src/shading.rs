@@ -138,8 +138,8 @@ struct Lobe {
 }
 
 /// A cosine below which `c.powf(ns)` is exactly 0: cⁿ is then below 2⁻¹⁵², a quarter of half
-/// the least subnormal (2⁻¹⁵⁰), which `powf` (correctly rounded but for less than one unit)
-/// rounds to 0. It is 2^(−k + f) with k = ⌈152 / n⌉, f = k − 152 / n, with the convex 2^f
+/// the least subnormal (2⁻¹⁵⁰), and glibc's `powf`, which works in double precision and rounds
+/// once, rounds it to 0 (the test below checks that `powf` does). It is 2^(−k + f) with k = ⌈152 / n⌉, f = k − 152 / n, with the convex 2^f
 /// bounded from below by the greater of its tangents at 0 and 1, 1 + f ln 2 and
 /// 2 (1 − (1 − f) ln 2): at most 6 % under the exact 2^(−152/n), whose own `powf` would cost
 /// what it saves. On the glossy floor's Phong lobe (n = 300) it is 0.67 (exact 0.70): most
