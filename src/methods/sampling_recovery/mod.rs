@@ -184,6 +184,9 @@ pub struct SliceReport {
     /// from the row's by more than [`shade::APART_U`], or their visibility's differences
     /// carried more than [`APART_SHARE`] of the row's radiance.
     pub apart_points: usize,
+    /// Points shaded with their own unshadowed values over the row's columns
+    /// ([`shade::Member::Own`]); the others that are not apart take the row's radiance.
+    pub own_u_points: usize,
 }
 
 /// What the method reports: its parameters, summaries over the slices, and every slice.
@@ -223,6 +226,8 @@ pub struct Report {
     pub corrected_points: usize,
     /// Of those, points rendered again as rows of their own.
     pub apart_points: usize,
+    /// Of those, points shaded with their own unshadowed values over the row's columns.
+    pub own_u_points: usize,
     /// Every slice.
     pub per_slice: Vec<SliceReport>,
 }
@@ -251,6 +256,7 @@ impl Report {
             member_points: per_slice.iter().map(|r| r.member_points).sum(),
             corrected_points: per_slice.iter().map(|r| r.corrected_points).sum(),
             apart_points: per_slice.iter().map(|r| r.apart_points).sum(),
+            own_u_points: per_slice.iter().map(|r| r.own_u_points).sum(),
             per_slice,
         }
     }
@@ -671,7 +677,7 @@ impl SamplingRecovery {
         // visibility (timed with the shading).
         let mut own = Vec::new();
         let mut apart: Vec<u32> = Vec::new();
-        let (mut member_points, mut corrected_points) = (0, 0);
+        let (mut member_points, mut corrected_points, mut own_u_points) = (0, 0, 0);
         if let Some(m) = members {
             // Every point of a row of several other than the row's own: its index, its row
             // in the slice and its radiance so far (its own U with the row's V̂, or the
@@ -692,6 +698,14 @@ impl SamplingRecovery {
             let mut values = Vec::new();
             let mut others: Vec<u32> = Vec::new();
             let merged_row = |k: usize| m.merged.members_of(rows[k] as usize).len() >= 2;
+            // A row's points whose differences cancel take its radiance ([`shade::members`]):
+            // each within the accuracy asked of the row refinement, at least
+            // [`shade::CANCEL_WITHIN`].
+            let cancel_within = if p.row_refinement {
+                shade::CANCEL_WITHIN.max(p.row_epsilon)
+            } else {
+                shade::CANCEL_WITHIN
+            };
             // The merged rows' lit entries and largest columns, a block of rows at a time.
             let mut block = shade::RowBlock::default();
             for (k, &row) in rows.iter().enumerate() {
@@ -726,6 +740,7 @@ impl SamplingRecovery {
                     radiance[k],
                     &receivers,
                     ctx.shading.d_min2,
+                    cancel_within,
                     &mut values,
                 );
                 let mut top = block.largest(k);
@@ -767,7 +782,10 @@ impl SamplingRecovery {
                 for (&q, v) in others.iter().zip(&values) {
                     let v = match *v {
                         shade::Member::Row => radiance[k],
-                        shade::Member::Own(v) => v,
+                        shade::Member::Own(v) => {
+                            own_u_points += 1;
+                            v
+                        }
                         shade::Member::Apart => {
                             member_points += 1;
                             apart.push(q);
@@ -895,6 +913,7 @@ impl SamplingRecovery {
                 member_points,
                 corrected_points,
                 apart_points,
+                own_u_points,
             },
             times,
         }

@@ -270,8 +270,12 @@ fn keep_largest(largest: &mut Vec<(f32, u32)>, (u, j): (f32, u32), count: usize)
 /// cut do not carry over (on the glossy floor at 8 spp a row whose cluster the refinement had
 /// split stood for points whose own lobe saw that cluster's representative 11× brighter). A
 /// point whose largest columns give within [`OWN_SHARE`] of the row's, and whose columns near
-/// those planes within [`OWN_SHARE`] of the row's radiance, takes the row's radiance. Any
-/// other is shaded with its own unshadowed values over the slice's columns and the row's
+/// those planes within [`OWN_SHARE`] of the row's radiance, takes the row's radiance; so does
+/// every point of a row whose points' differences over the largest columns cancel, each
+/// within `cancel_within` of the row's sum over them and their mean within [`OWN_SHARE`] of
+/// it (their columns near the planes still within [`OWN_SHARE`]): the points are one
+/// pixel's, of equal weight, so the pixel's error is their mean difference (see
+/// [`CANCEL_WITHIN`]). Any other is shaded with its own unshadowed values over the slice's columns and the row's
 /// visibility, plus what the row's refinement added to its own sum over the columns
 /// (`row_radiance` less that sum): so a row's points share its shadow rays but not their
 /// distances, angles and BRDF, and where those change across a pixel (near a light, on a
@@ -290,6 +294,7 @@ pub fn members(
     row_radiance: Vec3,
     points: &[ShadingPoint],
     d_min2: f32,
+    cancel_within: f32,
     out: &mut Vec<Member>,
 ) {
     // The largest first (ties by column: deterministic).
@@ -325,40 +330,57 @@ pub fn members(
     let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
-    // A point's own U of the top columns, kept for its own sum below.
+    // A point's own U of the top columns.
     let mut top_u = [Vec3::ZERO; PROBE_COLUMNS];
-    for p in points {
-        let column = |j: u32| &matrix.columns[j as usize];
-        let own_luminance = |j: u32| luminance(p.unshadowed(column(j), d_min2)) as f64;
-        let unseen: f64 = hidden.iter().map(|&j| own_luminance(j)).sum();
-        if unseen > HIDDEN_SHARE as f64 * row_luminance {
-            out.push(Member::Apart);
-            continue;
-        }
+    let column = |j: u32| &matrix.columns[j as usize];
+    let own_luminance =
+        |p: &ShadingPoint, j: u32| luminance(p.unshadowed(column(j), d_min2)) as f64;
+    // Its sum of V̂ · U over them.
+    let top_of = |p: &ShadingPoint, top_u: &mut [Vec3; PROBE_COLUMNS]| -> f64 {
         for (u, &(_, j, _, _)) in top_u.iter_mut().zip(top) {
             *u = p.unshadowed(column(j), d_min2);
         }
-        let top_own: f64 = top_u
+        top_u
             .iter()
             .zip(top)
             .map(|(&u, &(_, _, v, _))| luminance(u) as f64 * v)
-            .sum();
-        let differ = (top_own - top_row).abs();
-        if differ > APART_U as f64 * top_row {
+            .sum()
+    };
+    // Each point's difference from the row over the top columns (`None`: it goes apart),
+    // and whether those differences cancel over the row's points.
+    let mut differs: Vec<Option<f64>> = Vec::with_capacity(points.len());
+    let (mut sum, mut count, mut widest) = (0.0f64, 0usize, 0.0f64);
+    for p in points {
+        let unseen: f64 = hidden.iter().map(|&j| own_luminance(p, j)).sum();
+        let differ = (unseen <= HIDDEN_SHARE as f64 * row_luminance)
+            .then(|| top_of(p, &mut top_u) - top_row)
+            .filter(|d| d.abs() <= APART_U as f64 * top_row);
+        if let Some(d) = differ {
+            sum += d;
+            count += 1;
+            widest = widest.max(d.abs());
+        }
+        differs.push(differ);
+    }
+    let cancel = widest <= cancel_within as f64 * top_row
+        && sum.abs() <= OWN_SHARE as f64 * top_row * count as f64;
+    for (p, differ) in points.iter().zip(differs) {
+        let Some(differ) = differ else {
             out.push(Member::Apart);
             continue;
-        }
+        };
         // The grazing columns are read only where the top ones leave the point with its row.
-        if differ <= OWN_SHARE as f64 * top_row {
+        if cancel || differ.abs() <= OWN_SHARE as f64 * top_row {
             let grazing_own: f64 = grazing
                 .iter()
-                .map(|&(_, j, v, _)| own_luminance(j) * v)
+                .map(|&(_, j, v, _)| own_luminance(p, j) * v)
                 .sum();
             if (grazing_own - grazing_row).abs() <= OWN_SHARE as f64 * row_luminance {
                 out.push(Member::Row);
                 continue;
             }
         }
+        top_of(p, &mut top_u);
         let mut sum = DVec3::ZERO;
         // `lit` is `top` and then the rest; the top ones' own U is found above.
         for (k, &(c, j, v, rgb)) in lit.iter().enumerate() {
@@ -397,6 +419,24 @@ pub const OWN_SHARE: f32 = 0.02;
 /// How far a point's largest columns may differ from its row's, as a share of their sum,
 /// before the point is rendered as a row of its own ([`members`]).
 pub const APART_U: f32 = 0.5;
+
+/// The least `cancel_within` of [`members`]: how far each of a merged row's points may differ
+/// from the row over its largest columns (a share of the row's sum over them) and still take
+/// the row's radiance, where the points' differences cancel to within [`OWN_SHARE`] of it on
+/// average. The row's point is its points' centroid where they lie on one triangle, so U
+/// changing linearly across the pixel (a light to one side) cancels over them; what is left
+/// is U's curvature, which grows with a point's difference (a light close above the pixel
+/// makes every point darker than the row). The render uses the larger of this and ε_row, the
+/// accuracy the row refinement is asked for. At 128², 8 spp, 10k VPLs against brute force
+/// (2026-12-25, one render each, seven scenes at the defaults and at α, ε_row of 0.006, 0.02;
+/// 0.02, 0.03; 0.02, 0.1; 0.02, 0.3): relative MSE from 2.8 % lower (the thin wall at the
+/// defaults) to 1.7 % higher (the thin wall at 0.02, 0.1), the corner light's 0.4–11 % lower,
+/// with 15–83 % fewer points shaded with their own U (the Cornell box at 0.02, 0.1: 37,290 →
+/// 11,020 of 121,219). A fixed 0.1 instead left the many small lights' defaults 17 % worse
+/// (4.42e-7 → 5.15e-7); no bound on each point's difference, the corner light's 0.006, 0.02
+/// rung 78 % worse (8.63e-5 → 1.53e-4: a pixel by the lamp, 95× the image's mean, whose
+/// points' differences over the largest columns cancel and over the rest do not).
+pub const CANCEL_WITHIN: f32 = 0.05;
 
 /// How much of its row's radiance a point's own unshadowed values over the columns the row
 /// does not see may sum to before the point is rendered as a row of its own ([`members`]).
@@ -492,5 +532,97 @@ mod tests {
             }
         }
         assert_eq!(checked, 2 * (m - m / 5));
+    }
+
+    /// A merged row's points whose differences from the row over its largest columns cancel
+    /// (the lights to one side, the points on both sides of the row's point) take the row's
+    /// radiance where `cancel_within` allows each point's difference; they are shaded with
+    /// their own U with `cancel_within` 0 (each point on its own, as before), with the points
+    /// all on one side, and with them farther out than `cancel_within` allows.
+    #[test]
+    fn a_rows_points_take_its_radiance_where_their_differences_cancel() {
+        use crate::gather::GatherPoint;
+        use crate::scene::Material;
+        use crate::vpl::Vpl;
+        let tracer = NoTracer;
+        let material = Material::diffuse("grey", Vec3::splat(0.5));
+        let point = |x: f32, z: f32| GatherPoint {
+            position: Vec3::new(x, 0.0, z),
+            normal: Vec3::Y,
+            wo: Vec3::Y,
+            material: 0,
+            prim: 0,
+            pixel: 0,
+            weight: 0.125,
+            offset: 1e-4,
+        };
+        // Point lights 1 above the floor and 2 to the side: along x, U changes by about 1.2 %
+        // per 0.01, and curves little.
+        let n = 4;
+        let mut matrix = Reduced::blank(1, n, &tracer);
+        matrix.points = vec![point(0.0, 0.0)];
+        matrix.columns = (0..n)
+            .map(|k| Vpl {
+                position: Vec3::new(2.0, 1.0, 0.1 * k as f32),
+                normal: Vec3::ZERO,
+                intensity: Vec3::ONE,
+                kind: VplKind::Omni,
+                offset: 0.0,
+            })
+            .collect();
+        let d_min2 = 1e-4;
+        let row = ShadingPoint::new(&matrix.points[0], &material);
+        let mut lit: Vec<Lit> = Vec::new();
+        let mut own = DVec3::ZERO;
+        for j in 0..n {
+            let u = row.unshadowed(&matrix.columns[j], d_min2);
+            matrix.state[j] = Entry::Visible;
+            matrix.u[j] = luminance(u);
+            matrix.u_rgb[j] = u;
+            own += u.as_dvec3();
+            lit.push((luminance(u), j as u32, 1.0, u));
+        }
+        let radiance = own.as_vec3();
+        let shade = |xs: &[f32], cancel_within: f32| {
+            let points: Vec<ShadingPoint> = xs
+                .iter()
+                .flat_map(|&x| [point(x, -0.01), point(x, 0.01)])
+                .map(|gp| ShadingPoint::new(&gp, &material))
+                .collect();
+            let mut out = Vec::new();
+            let mut lit = lit.clone();
+            members(
+                &matrix,
+                0,
+                &mut lit,
+                own,
+                radiance,
+                &points,
+                d_min2,
+                cancel_within,
+                &mut out,
+            );
+            assert_eq!(out.len(), points.len());
+            // A point shaded on its own has its own sum over the columns.
+            for (p, m) in points.iter().zip(&out) {
+                if let Member::Own(v) = *m {
+                    let sum: Vec3 = matrix.columns.iter().map(|c| p.unshadowed(c, d_min2)).sum();
+                    assert!((v - sum).abs().max_element() <= 1e-5 * sum.max_element());
+                }
+            }
+            out
+        };
+        let all = |out: &[Member], f: fn(&Member) -> bool| out.iter().all(f);
+        let row_radiance = |m: &Member| *m == Member::Row;
+        let on_its_own = |m: &Member| matches!(m, Member::Own(_));
+        // Each point about 3.6 % off the row, half of them either way.
+        assert!(all(&shade(&[-0.03, 0.03], CANCEL_WITHIN), row_radiance));
+        assert!(all(&shade(&[-0.03, 0.03], 0.0), on_its_own));
+        assert!(all(&shade(&[0.03, 0.03], CANCEL_WITHIN), on_its_own));
+        // About 7 % off: beyond 0.05, within 0.1.
+        assert!(all(&shade(&[-0.06, 0.06], CANCEL_WITHIN), on_its_own));
+        assert!(all(&shade(&[-0.06, 0.06], 0.1), row_radiance));
+        // Within OWN_SHARE each point takes the row's radiance on its own.
+        assert!(all(&shade(&[0.01, 0.01], 0.0), row_radiance));
     }
 }
