@@ -275,11 +275,11 @@ fn keep_largest(largest: &mut Vec<(f32, u32)>, (u, j): (f32, u32), count: usize)
 /// within `cancel_within` of the row's sum over them and their mean within [`OWN_SHARE`] of
 /// it (their columns near the planes still within [`OWN_SHARE`]): the points are one
 /// pixel's, of equal weight, so the pixel's error is their mean difference (see
-/// [`CANCEL_WITHIN`]). Any other is shaded with its own unshadowed values over the slice's columns and the row's
-/// visibility, plus what the row's refinement added to its own sum over the columns
-/// (`row_radiance` less that sum): so a row's points share its shadow rays but not their
-/// distances, angles and BRDF, and where those change across a pixel (near a light, on a
-/// curved surface, along a lamp's edge-on plane) each point is shaded at its own place.
+/// [`CANCEL_WITHIN`]). Any other is shaded with its own unshadowed values over the slice's
+/// columns and the row's visibility, plus what the row's refinement added to its own sum over
+/// the columns (`row_radiance` less that sum): so a row's points share its shadow rays but
+/// not their distances, angles and BRDF, and where those change across a pixel (near a light,
+/// on a curved surface, along a lamp's edge-on plane) each point is shaded at its own place.
 /// Columns giving less than [`SMALL_SHARE`] of the row's radiance keep the row's value, but
 /// for those near the planes, where U changes by any factor across a pixel (the corner
 /// light's ceiling along the lamp's plane: 1.87 for 2.79). Never below zero.
