@@ -184,8 +184,9 @@ pub struct SliceReport {
     /// from the row's by more than [`shade::APART_U`], or their visibility's differences
     /// carried more than [`APART_SHARE`] of the row's radiance.
     pub apart_points: usize,
-    /// Points shaded with their own unshadowed values over the row's columns
-    /// ([`shade::Member::Own`]); the others that are not apart take the row's radiance.
+    /// Points given their own unshadowed values over the row's columns
+    /// ([`shade::Member::Own`]; a few of them may still go apart after their checks); the
+    /// others that are not apart take the row's radiance.
     pub own_u_points: usize,
 }
 
@@ -226,7 +227,7 @@ pub struct Report {
     pub corrected_points: usize,
     /// Of those, points rendered again as rows of their own.
     pub apart_points: usize,
-    /// Of those, points shaded with their own unshadowed values over the row's columns.
+    /// Of those, points given their own unshadowed values over the row's columns.
     pub own_u_points: usize,
     /// Every slice.
     pub per_slice: Vec<SliceReport>,
