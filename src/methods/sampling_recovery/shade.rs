@@ -330,12 +330,10 @@ pub fn members(
     let row_luminance = luminance(row_radiance) as f64;
     let small = SMALL_SHARE * luminance(row_radiance);
     let refined = row_radiance.as_dvec3() - own;
-    // A point's own U of the top columns.
-    let mut top_u = [Vec3::ZERO; PROBE_COLUMNS];
     let column = |j: u32| &matrix.columns[j as usize];
     let own_luminance =
         |p: &ShadingPoint, j: u32| luminance(p.unshadowed(column(j), d_min2)) as f64;
-    // Its sum of V̂ · U over them.
+    // A point's own U of the top columns, into `top_u`, and its sum of V̂ · U over them.
     let top_of = |p: &ShadingPoint, top_u: &mut [Vec3; PROBE_COLUMNS]| -> f64 {
         for (u, &(_, j, _, _)) in top_u.iter_mut().zip(top) {
             *u = p.unshadowed(column(j), d_min2);
@@ -346,11 +344,12 @@ pub fn members(
             .map(|(&u, &(_, _, v, _))| luminance(u) as f64 * v)
             .sum()
     };
-    // Each point's difference from the row over the top columns (`None`: it goes apart),
-    // and whether those differences cancel over the row's points.
-    let mut differs: Vec<Option<f64>> = Vec::with_capacity(points.len());
+    // Each point's own U of the top columns and its difference from the row over them
+    // (`None`: it goes apart), and whether those differences cancel over the row's points.
+    let mut differs: Vec<(Option<f64>, [Vec3; PROBE_COLUMNS])> = Vec::with_capacity(points.len());
     let (mut sum, mut count, mut widest) = (0.0f64, 0usize, 0.0f64);
     for p in points {
+        let mut top_u = [Vec3::ZERO; PROBE_COLUMNS];
         let unseen: f64 = hidden.iter().map(|&j| own_luminance(p, j)).sum();
         let differ = (unseen <= HIDDEN_SHARE as f64 * row_luminance)
             .then(|| top_of(p, &mut top_u) - top_row)
@@ -360,11 +359,11 @@ pub fn members(
             count += 1;
             widest = widest.max(d.abs());
         }
-        differs.push(differ);
+        differs.push((differ, top_u));
     }
     let cancel = widest <= cancel_within as f64 * top_row
         && sum.abs() <= OWN_SHARE as f64 * top_row * count as f64;
-    for (p, differ) in points.iter().zip(differs) {
+    for (p, (differ, top_u)) in points.iter().zip(differs) {
         let Some(differ) = differ else {
             out.push(Member::Apart);
             continue;
@@ -380,7 +379,6 @@ pub fn members(
                 continue;
             }
         }
-        top_of(p, &mut top_u);
         let mut sum = DVec3::ZERO;
         // `lit` is `top` and then the rest; the top ones' own U is found above.
         for (k, &(c, j, v, rgb)) in lit.iter().enumerate() {
